@@ -1,0 +1,101 @@
+"""Entry point of the ``depthbench`` command.
+
+Each command lives in ``depthbench/cli/<command>.py`` and defines ``HELP`` (one line),
+``EXAMPLES`` (shown by ``--help``), ``add_arguments(parser)`` and ``run(args) -> int``. Command
+modules import their heavy dependencies inside ``run``, so building the parser stays fast.
+
+Exit codes: 0 success; 2 a project error (bad input, missing file, unknown name, not built yet),
+printed as one line; 1 an unexpected error, printed with its traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+from depthbench import __version__
+from depthbench.core.errors import DepthbenchError
+
+__all__ = ["main", "build_parser", "COMMANDS"]
+
+#: Command name -> module under depthbench.cli, in the order ``--help`` lists them.
+COMMANDS: dict[str, str] = {
+    "list": "list",
+    "synth": "synth",
+    "prepare": "prepare",
+    "run": "run",
+    "predict": "predict",
+    "eval": "eval",
+    "report": "report",
+    "inspect": "inspect",
+    "validate": "validate",
+    "demo": "demo",
+}
+
+_EPILOG = """\
+examples:
+  depthbench synth euroc-asl --out native/euroc --preset tiny
+  depthbench prepare euroc --src native/euroc --out data
+  depthbench validate data/euroc/V1_01_easy.h5
+  depthbench run selftune --dataset euroc --ablation no-lc --preset cpu
+  depthbench eval --data data/euroc/V2_01_easy.h5 --pred preds/ --json
+  depthbench report --runs runs --out leaderboards
+
+Run 'depthbench COMMAND --help' for a command's options and examples.
+"""
+
+
+def _load(command: str):
+    return importlib.import_module(f"depthbench.cli.{COMMANDS[command]}")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="depthbench",
+        description="Metric monocular depth from visual-inertial data: convert datasets into one "
+        "HDF5 format, train and compare depth methods, regenerate the leaderboards.",
+        epilog=_EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    parser.add_argument("--version", action="version", version=f"depthbench {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for name in COMMANDS:
+        module = _load(name)
+        examples = getattr(module, "EXAMPLES", "").strip("\n")
+        p = sub.add_parser(
+            name,
+            help=module.HELP,
+            description=module.HELP,
+            epilog=("examples:\n" + examples) if examples else None,
+            formatter_class=argparse.RawDescriptionHelpFormatter,
+        )
+        module.add_arguments(p)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Parse ``argv`` (default ``sys.argv[1:]``), run the command and return its exit code."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if args.command is None:
+        parser.print_help()
+        return 2
+    try:
+        return int(_load(args.command).run(args) or 0)
+    except DepthbenchError as exc:
+        message = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        print(f"depthbench {args.command}: error: {message}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"depthbench {args.command}: interrupted", file=sys.stderr)
+        return 130
+
+
+def entry() -> None:
+    """Console-script entry point."""
+    sys.exit(main())
+
+
+if __name__ == "__main__":
+    entry()

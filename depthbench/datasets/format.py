@@ -1,0 +1,702 @@
+"""The depthbench HDF5 sequence format, version 1: writer, reader and typed samples.
+
+One file holds one sequence; ``docs/format.md`` documents every group, dataset, shape, dtype,
+unit and frame convention. In short::
+
+    /                 attrs format, format_version, dataset, sequence, created_with, source
+    /camera           attrs model="pinhole", width, height, raw_model, raw_params (JSON)
+    /camera/K         (3,3) float64 pixels          /camera/T_body_cam (4,4) float64
+    /frames/t_ns      (N,) int64 strictly increasing
+    /frames/image     (N,H,W,C) uint8               /frames/depth (N,H,W) float32 m, 0 = invalid
+    /poses/<source>   (N,4,4) float64 T_world_cam   attrs metric, description
+    /sparse/<source>/{uv (M,2) float32, depth_m (M,) float32, offsets (N+1,) int64}
+    /imu/{t_ns (K,) int64, gyro (K,3) rad/s, accel (K,3) m/s^2}   body frame
+    /splits/<name>    (n,) int64 frame indices
+
+:class:`SequenceWriter` appends frames incrementally into ``<file>.partial`` and renames it to
+``<file>`` only when :meth:`SequenceWriter.close` succeeds. :class:`Sequence` reads lazily and
+reopens its file once per process, so it can be handed to DataLoader workers.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Iterable, Sequence as TypingSequence
+
+import h5py
+import numpy as np
+
+from depthbench import __version__
+from depthbench.core.errors import FormatError, ShapeError, check_shape
+from depthbench.core.io import partial_name
+
+__all__ = [
+    "FORMAT_NAME",
+    "FORMAT_VERSION",
+    "DEFAULT_COMPRESSION",
+    "SequenceWriter",
+    "Sequence",
+    "Frame",
+    "Snippet",
+    "ImuData",
+    "sequence_path",
+    "compression_options",
+]
+
+FORMAT_NAME = "depthbench.sequence"
+FORMAT_VERSION = 1
+
+#: Compression of the per-frame image and depth chunks, chosen by measurement
+#: (``benchmarks/bench_format.py``; numbers in docs/format.md): gzip level 1, with the byte
+#: shuffle filter for float32 depth (13x smaller at the read speed of lzf).
+DEFAULT_COMPRESSION = "gzip"
+_COMPRESSIONS = ("gzip", "lzf", "none")
+
+GZIP_LEVEL = 1
+
+
+def sequence_path(root: str | os.PathLike, dataset: str, sequence: str) -> Path:
+    """Where a sequence lives under a data root: ``<root>/<dataset>/<sequence>.h5``."""
+    return Path(root) / dataset / f"{sequence}.h5"
+
+
+@dataclass
+class ImuData:
+    """Inertial samples in the body frame.
+
+    Attributes:
+        t_ns: (K,) int64 nanoseconds, strictly increasing, same clock as the frames.
+        gyro: (K, 3) float64 angular velocity, rad/s.
+        accel: (K, 3) float64 specific force (gravity included), m/s^2.
+    """
+
+    t_ns: np.ndarray
+    gyro: np.ndarray
+    accel: np.ndarray
+
+    def __len__(self) -> int:
+        return int(self.t_ns.shape[0])
+
+
+@dataclass
+class Frame:
+    """One frame of a sequence.
+
+    Attributes:
+        index: frame index in the file.
+        t_ns: timestamp, int nanoseconds.
+        image: (H, W, C) uint8, C = 1 (grey) or 3 (RGB).
+        depth_m: (H, W) float32 metres, z-depth, 0 = invalid; None if the file has no GT depth.
+        K: (3, 3) float64 pinhole intrinsics in pixels for this H x W.
+        T_world_cam: pose source name -> (4, 4) float64 camera-to-world transform.
+    """
+
+    index: int
+    t_ns: int
+    image: np.ndarray
+    depth_m: np.ndarray | None
+    K: np.ndarray
+    T_world_cam: dict[str, np.ndarray] = field(default_factory=dict)
+
+
+@dataclass
+class Snippet:
+    """A temporal snippet around a target frame, e.g. frames (t-1, t, t+1).
+
+    Attributes:
+        index: the target (centre) frame index.
+        offsets: (S,) int64 frame offsets relative to ``index``; offsets[ref] == 0.
+        ref: position of the target frame in the snippet (where offsets == 0).
+        t_ns: (S,) int64 timestamps.
+        images: (S, H, W, C) uint8.
+        K: (3, 3) float64 intrinsics in pixels.
+        T_world_cam: (S, 4, 4) float64 poses of the chosen source, or None if none was asked.
+        pose_source: the name of that source.
+        depth_m: (H, W) float32 GT depth of the target frame, 0 = invalid; None if absent or not asked.
+        sparse_uv: (M, 2) float32 pixel coordinates of the target frame's sparse points, or None.
+        sparse_depth_m: (M,) float32 metres, or None.
+    """
+
+    index: int
+    offsets: np.ndarray
+    ref: int
+    t_ns: np.ndarray
+    images: np.ndarray
+    K: np.ndarray
+    T_world_cam: np.ndarray | None
+    pose_source: str | None
+    depth_m: np.ndarray | None = None
+    sparse_uv: np.ndarray | None = None
+    sparse_depth_m: np.ndarray | None = None
+
+
+# ----------------------------------------------------------------------------------------------
+# Writer
+# ----------------------------------------------------------------------------------------------
+
+
+def compression_options(compression: str, dtype) -> dict:
+    """h5py dataset keywords for ``compression`` ("gzip", "lzf" or "none") of a ``dtype`` array.
+
+    Multi-byte types (float32 depth) get the shuffle filter, which groups the bytes of equal
+    significance and is what makes them compress; it is a no-op for uint8 images.
+    """
+    if compression == "none":
+        return {}
+    shuffle = np.dtype(dtype).itemsize > 1
+    if compression == "gzip":
+        return {"compression": "gzip", "compression_opts": GZIP_LEVEL, "shuffle": shuffle}
+    return {"compression": "lzf", "shuffle": shuffle}
+
+
+def _check_pose(name: str, T: np.ndarray) -> np.ndarray:
+    T = np.asarray(T, dtype=np.float64)
+    check_shape(name, T, [4, 4])
+    if not np.all(np.isfinite(T)):
+        raise ShapeError(f"{name}: pose is not finite")
+    return T
+
+
+class SequenceWriter:
+    """Write one sequence file incrementally; rename ``<path>.partial`` to ``<path>`` on success.
+
+    Use as a context manager; an exception inside the block deletes the partial file::
+
+        with SequenceWriter(path, dataset="euroc", sequence="V1_01_easy", K=K, width=384,
+                            height=256, channels=1, source="depthbench prepare euroc") as w:
+            w.declare_pose_source("gt", metric=True, description="Vicon, slerp at image times")
+            for t_ns, img, T in frames:
+                w.add_frame(t_ns, img, poses={"gt": T})
+            w.add_imu(imu_t_ns, gyro, accel)
+            w.add_split("test", np.arange(0, n, 5))
+
+    Args:
+        path: final file path (``<root>/<dataset>/<sequence>.h5``); its folder is created.
+        dataset, sequence: names stored as root attributes.
+        K: (3, 3) pinhole intrinsics in pixels for the stored images.
+        width, height: stored image size in pixels.
+        channels: 1 (grey) or 3 (RGB).
+        T_body_cam: (4, 4) camera-to-body extrinsic (identity if the body is the camera).
+        raw_model: the original camera model name (e.g. "radial-tangential").
+        raw_params: the original calibration as a JSON-serialisable dict.
+        source: how the file was made (the command or a description).
+        compression: "gzip" (default, level 1, by measurement), "lzf" or "none".
+    """
+
+    def __init__(
+        self,
+        path: str | os.PathLike,
+        *,
+        dataset: str,
+        sequence: str,
+        K: np.ndarray,
+        width: int,
+        height: int,
+        channels: int,
+        T_body_cam: np.ndarray | None = None,
+        raw_model: str = "pinhole",
+        raw_params: dict | None = None,
+        source: str = "",
+        compression: str = DEFAULT_COMPRESSION,
+    ):
+        if channels not in (1, 3):
+            raise ShapeError(f"channels must be 1 or 3, got {channels}")
+        if compression not in _COMPRESSIONS:
+            raise ShapeError(f"compression must be one of {_COMPRESSIONS}, got {compression!r}")
+        K = np.asarray(K, dtype=np.float64)
+        check_shape("K", K, [3, 3])
+        if not (K[0, 0] > 0 and K[1, 1] > 0):
+            raise ShapeError(f"K: focal lengths must be positive, got fx={K[0, 0]}, fy={K[1, 1]}")
+        self.path = Path(path)
+        self.partial = partial_name(self.path)
+        self.width, self.height, self.channels = int(width), int(height), int(channels)
+        self.compression = compression
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        if self.partial.exists():
+            self.partial.unlink()
+        self._f = h5py.File(self.partial, "w")
+        self._closed = False
+        self._n = 0
+        self._last_t: int | None = None
+        self._has_depth: bool | None = None
+        self._frame_pose_names: tuple[str, ...] | None = None
+        self._pose_attrs: dict[str, dict] = {}
+        self._bulk_poses: dict[str, np.ndarray] = {}
+        self._sparse_counts: dict[str, list[int]] = {}
+        self._sparse_names_per_frame: tuple[str, ...] | None = None
+        self._imu_last_t: int | None = None
+        self._splits: dict[str, np.ndarray] = {}
+
+        f = self._f
+        f.attrs["format"] = FORMAT_NAME
+        f.attrs["format_version"] = FORMAT_VERSION
+        f.attrs["dataset"] = dataset
+        f.attrs["sequence"] = sequence
+        f.attrs["created_with"] = f"depthbench {__version__}"
+        f.attrs["source"] = source
+        cam = f.create_group("camera")
+        cam.attrs["model"] = "pinhole"
+        cam.attrs["width"] = self.width
+        cam.attrs["height"] = self.height
+        cam.attrs["raw_model"] = raw_model
+        cam.attrs["raw_params"] = json.dumps(raw_params or {}, sort_keys=True)
+        cam.create_dataset("K", data=K)
+        T_bc = np.eye(4) if T_body_cam is None else _check_pose("T_body_cam", T_body_cam)
+        cam.create_dataset("T_body_cam", data=T_bc)
+        frames = f.create_group("frames")
+        frames.create_dataset("t_ns", shape=(0,), maxshape=(None,), dtype=np.int64, chunks=(4096,))
+        shape = (self.height, self.width, self.channels)
+        frames.create_dataset(
+            "image", shape=(0, *shape), maxshape=(None, *shape), dtype=np.uint8, chunks=(1, *shape),
+            **compression_options(compression, np.uint8),
+        )
+        f.create_group("poses")
+        f.create_group("sparse")
+        f.create_group("splits")
+
+    # -- frames -----------------------------------------------------------------------------
+    @property
+    def num_frames(self) -> int:
+        return self._n
+
+    def declare_pose_source(self, name: str, *, metric: bool, description: str = "") -> None:
+        """Set the attributes of a pose source (``metric``: poses in metres, not up to scale)."""
+        self._pose_attrs[name] = {"metric": bool(metric), "description": description}
+
+    def add_frame(
+        self,
+        t_ns: int,
+        image: np.ndarray,
+        *,
+        depth_m: np.ndarray | None = None,
+        poses: dict[str, np.ndarray] | None = None,
+        sparse: dict[str, tuple[np.ndarray, np.ndarray]] | None = None,
+    ) -> int:
+        """Append a frame and return its index.
+
+        Args:
+            t_ns: timestamp in nanoseconds; must be greater than the previous frame's.
+            image: (H, W, C) or, for C = 1, (H, W) uint8.
+            depth_m: (H, W) float32 metres z-depth, 0 = invalid; give it for every frame or none.
+            poses: source name -> (4, 4) T_world_cam; the same names for every frame.
+            sparse: source name -> (uv (M, 2) px, depth_m (M,) metres) for this frame.
+        """
+        self._check_open()
+        t_ns = int(t_ns)
+        if self._last_t is not None and t_ns <= self._last_t:
+            raise ShapeError(f"frame {self._n}: t_ns {t_ns} is not greater than the previous {self._last_t}")
+        image = np.asarray(image)
+        if image.ndim == 2:
+            image = image[..., None]
+        check_shape("image", image, [self.height, self.width, self.channels])
+        if image.dtype != np.uint8:
+            raise ShapeError(f"image: expected uint8, got {image.dtype}")
+        has_depth = depth_m is not None
+        if self._has_depth is None:
+            self._has_depth = has_depth
+            if has_depth:
+                shape = (self.height, self.width)
+                self._f["frames"].create_dataset(
+                    "depth", shape=(0, *shape), maxshape=(None, *shape), dtype=np.float32,
+                    chunks=(1, *shape), **compression_options(self.compression, np.float32),
+                )
+        elif self._has_depth != has_depth:
+            raise ShapeError(f"frame {self._n}: depth given for some frames but not others")
+        names = tuple(sorted(poses or {}))
+        if self._frame_pose_names is None:
+            self._frame_pose_names = names
+            for name in names:
+                self._f["poses"].create_dataset(name, shape=(0, 4, 4), maxshape=(None, 4, 4), dtype=np.float64,
+                                                chunks=(1024, 4, 4))
+        elif names != self._frame_pose_names:
+            raise ShapeError(f"frame {self._n}: pose sources {names} differ from the first frame's "
+                             f"{self._frame_pose_names}")
+        i = self._n
+        frames = self._f["frames"]
+        frames["t_ns"].resize((i + 1,))
+        frames["t_ns"][i] = t_ns
+        frames["image"].resize((i + 1, self.height, self.width, self.channels))
+        frames["image"][i] = image
+        if has_depth:
+            depth_m = np.asarray(depth_m, dtype=np.float32)
+            check_shape("depth_m", depth_m, [self.height, self.width])
+            frames["depth"].resize((i + 1, self.height, self.width))
+            frames["depth"][i] = depth_m
+        for name in names:
+            ds = self._f["poses"][name]
+            ds.resize((i + 1, 4, 4))
+            ds[i] = _check_pose(f"poses[{name!r}]", poses[name])
+        self._add_sparse(i, sparse or {})
+        self._n = i + 1
+        self._last_t = t_ns
+        return i
+
+    def _add_sparse(self, i: int, sparse: dict) -> None:
+        names = tuple(sorted(sparse))
+        if self._sparse_names_per_frame is None:
+            self._sparse_names_per_frame = names
+            for name in names:
+                g = self._f["sparse"].create_group(name)
+                g.create_dataset("uv", shape=(0, 2), maxshape=(None, 2), dtype=np.float32, chunks=(4096, 2))
+                g.create_dataset("depth_m", shape=(0,), maxshape=(None,), dtype=np.float32, chunks=(4096,))
+                self._sparse_counts[name] = []
+        elif names != self._sparse_names_per_frame:
+            raise ShapeError(f"frame {i}: sparse sources {names} differ from the first frame's "
+                             f"{self._sparse_names_per_frame}")
+        for name in names:
+            uv, depth = sparse[name]
+            uv = np.asarray(uv, dtype=np.float32).reshape(-1, 2) if len(uv) == 0 else np.asarray(uv, np.float32)
+            depth = np.asarray(depth, dtype=np.float32).reshape(-1)
+            m = check_shape(f"sparse[{name!r}].uv", uv, ["M", 2])["M"]
+            if depth.shape[0] != m:
+                raise ShapeError(f"sparse[{name!r}]: {m} uv rows but {depth.shape[0]} depths")
+            g = self._f["sparse"][name]
+            start = g["uv"].shape[0]
+            g["uv"].resize((start + m, 2))
+            g["uv"][start:] = uv
+            g["depth_m"].resize((start + m,))
+            g["depth_m"][start:] = depth
+            self._sparse_counts[name].append(m)
+
+    # -- whole-sequence data ----------------------------------------------------------------
+    def set_poses(self, name: str, T_world_cam: np.ndarray, *, metric: bool, description: str = "") -> None:
+        """Store a whole pose source at once, (N, 4, 4) T_world_cam for the N frames written.
+
+        Checked against the frame count when the file is closed.
+        """
+        self._check_open()
+        T = np.asarray(T_world_cam, dtype=np.float64)
+        check_shape(f"poses[{name!r}]", T, ["N", 4, 4])
+        if name in self._bulk_poses or name in (self._frame_pose_names or ()):
+            raise ShapeError(f"pose source {name!r} is already stored")
+        self._bulk_poses[name] = T
+        self.declare_pose_source(name, metric=metric, description=description)
+
+    def add_imu(self, t_ns: np.ndarray, gyro: np.ndarray, accel: np.ndarray) -> None:
+        """Append IMU samples: t_ns (K,) int64 ns, gyro (K, 3) rad/s, accel (K, 3) m/s^2, body frame."""
+        self._check_open()
+        t_ns = np.asarray(t_ns, dtype=np.int64).reshape(-1)
+        k = t_ns.shape[0]
+        gyro = np.asarray(gyro, dtype=np.float64)
+        accel = np.asarray(accel, dtype=np.float64)
+        check_shape("gyro", gyro, [k, 3])
+        check_shape("accel", accel, [k, 3])
+        if k == 0:
+            return
+        if np.any(np.diff(t_ns) <= 0) or (self._imu_last_t is not None and t_ns[0] <= self._imu_last_t):
+            raise ShapeError("imu t_ns must be strictly increasing")
+        if "imu" not in self._f:
+            g = self._f.create_group("imu")
+            g.create_dataset("t_ns", shape=(0,), maxshape=(None,), dtype=np.int64, chunks=(8192,))
+            for name in ("gyro", "accel"):
+                g.create_dataset(name, shape=(0, 3), maxshape=(None, 3), dtype=np.float64, chunks=(8192, 3))
+        g = self._f["imu"]
+        start = g["t_ns"].shape[0]
+        for name, data in (("t_ns", t_ns), ("gyro", gyro), ("accel", accel)):
+            g[name].resize((start + k, *data.shape[1:]))
+            g[name][start:] = data
+        self._imu_last_t = int(t_ns[-1])
+
+    def add_split(self, name: str, indices: Iterable[int]) -> None:
+        """Store a named list of frame indices (e.g. the evaluation frames); checked on close."""
+        self._check_open()
+        self._splits[name] = np.asarray(list(indices), dtype=np.int64)
+
+    def set_attr(self, key: str, value: Any) -> None:
+        """Add an extra root attribute (documented per adapter)."""
+        self._check_open()
+        self._f.attrs[key] = value
+
+    # -- finishing ---------------------------------------------------------------------------
+    def close(self) -> Path:
+        """Finish the file, check it, and rename ``.partial`` to the final name."""
+        self._check_open()
+        try:
+            self._finish()
+            self._f.close()
+            self._closed = True
+            from depthbench.datasets.validate import validate_file
+
+            problems = validate_file(self.partial)
+            if problems:
+                raise FormatError(self.path, "written file is invalid: " + "; ".join(problems[:5]))
+            os.replace(self.partial, self.path)
+        except BaseException:
+            self.abort()
+            raise
+        return self.path
+
+    def _finish(self) -> None:
+        n = self._n
+        if n == 0:
+            raise FormatError(self.path, "no frames were written (empty sequence)")
+        for name, T in self._bulk_poses.items():
+            if T.shape[0] != n:
+                raise ShapeError(f"poses[{name!r}]: {T.shape[0]} poses for {n} frames")
+            self._f["poses"].create_dataset(name, data=T, chunks=(min(n, 1024), 4, 4))
+        for name in self._f["poses"]:
+            attrs = self._pose_attrs.get(name, {"metric": name == "gt", "description": ""})
+            self._f["poses"][name].attrs["metric"] = attrs["metric"]
+            self._f["poses"][name].attrs["description"] = attrs["description"]
+        for name, counts in self._sparse_counts.items():
+            offsets = np.zeros(n + 1, dtype=np.int64)
+            offsets[1:] = np.cumsum(counts)
+            self._f["sparse"][name].create_dataset("offsets", data=offsets)
+        for name, idx in self._splits.items():
+            if idx.size and (idx.min() < 0 or idx.max() >= n):
+                raise ShapeError(f"split {name!r}: indices outside [0, {n})")
+            self._f["splits"].create_dataset(name, data=idx)
+
+    def abort(self) -> None:
+        """Close and delete the partial file (called automatically on an exception)."""
+        if not self._closed:
+            with contextlib.suppress(Exception):
+                self._f.close()
+            self._closed = True
+        with contextlib.suppress(FileNotFoundError):
+            self.partial.unlink()
+
+    def _check_open(self) -> None:
+        if self._closed:
+            raise FormatError(self.path, "writer is already closed")
+
+    def __enter__(self) -> SequenceWriter:
+        return self
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        if exc_type is None:
+            self.close()
+        else:
+            self.abort()
+
+
+# ----------------------------------------------------------------------------------------------
+# Reader
+# ----------------------------------------------------------------------------------------------
+
+
+class Sequence:
+    """Lazy reader of one sequence file.
+
+    Metadata (attributes, K, timestamps, names) is read once when the object is made; frame data
+    is read on demand. The HDF5 handle is opened on first use in each process, so a
+    ``Sequence`` may be passed to DataLoader workers (it pickles without its handle).
+
+    Raises :class:`~depthbench.core.errors.FormatError` if the file is not a depthbench sequence
+    of a supported version.
+    """
+
+    def __init__(self, path: str | os.PathLike):
+        self.path = Path(path)
+        self._h5: h5py.File | None = None
+        self._pid: int | None = None
+        self._pose_cache: dict[str, np.ndarray] = {}
+        self._offset_cache: dict[str, np.ndarray] = {}
+        f = self._file
+        attrs = f.attrs
+        if attrs.get("format") != FORMAT_NAME:
+            raise FormatError(self.path, f"not a depthbench sequence (root attribute format is "
+                                         f"{attrs.get('format')!r}, expected {FORMAT_NAME!r})")
+        version = int(attrs.get("format_version", -1))
+        if version != FORMAT_VERSION:
+            raise FormatError(self.path, f"format_version {version} is not supported (expected {FORMAT_VERSION})")
+        for name in ("camera/K", "frames/t_ns", "frames/image"):
+            if name not in f:
+                raise FormatError(self.path, f"missing /{name}")
+        self.dataset: str = str(attrs.get("dataset", ""))
+        self.sequence: str = str(attrs.get("sequence", ""))
+        self.source: str = str(attrs.get("source", ""))
+        self.K: np.ndarray = f["camera/K"][()]
+        self.T_body_cam: np.ndarray = f["camera/T_body_cam"][()] if "camera/T_body_cam" in f else np.eye(4)
+        self.raw_model: str = str(f["camera"].attrs.get("raw_model", "pinhole"))
+        self.raw_params: dict = json.loads(f["camera"].attrs.get("raw_params", "{}") or "{}")
+        self.t_ns: np.ndarray = f["frames/t_ns"][()]
+        n, h, w, c = f["frames/image"].shape
+        self.num_frames, self.height, self.width, self.channels = int(n), int(h), int(w), int(c)
+        self.has_depth: bool = "frames/depth" in f
+        self.pose_sources: list[str] = sorted(f["poses"]) if "poses" in f else []
+        self.sparse_sources: list[str] = sorted(f["sparse"]) if "sparse" in f else []
+        self.splits: list[str] = sorted(f["splits"]) if "splits" in f else []
+        self.imu_samples: int = int(f["imu/t_ns"].shape[0]) if "imu/t_ns" in f else 0
+
+    # -- handle management --------------------------------------------------------------------
+    @property
+    def _file(self) -> h5py.File:
+        pid = os.getpid()
+        if self._h5 is None or self._pid != pid:
+            try:
+                self._h5 = h5py.File(self.path, "r")
+            except FileNotFoundError:
+                raise FormatError(self.path, "no such file") from None
+            except OSError as exc:
+                raise FormatError(self.path, f"cannot open as HDF5 ({exc})") from None
+            self._pid = pid
+        return self._h5
+
+    def close(self) -> None:
+        """Close the file handle (it is reopened on the next read)."""
+        if self._h5 is not None and self._pid == os.getpid():
+            self._h5.close()
+        self._h5 = None
+
+    def __getstate__(self) -> dict:
+        state = dict(self.__dict__)
+        state["_h5"] = None
+        state["_pid"] = None
+        return state
+
+    def __enter__(self) -> Sequence:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def __len__(self) -> int:
+        return self.num_frames
+
+    def __repr__(self) -> str:
+        return (f"Sequence({str(self.path)!r}, {self.dataset}/{self.sequence}, {self.num_frames} frames "
+                f"{self.height}x{self.width}x{self.channels})")
+
+    # -- frame data ---------------------------------------------------------------------------
+    def _indices(self, indices: int | TypingSequence[int] | np.ndarray) -> np.ndarray:
+        idx = np.atleast_1d(np.asarray(indices, dtype=np.int64))
+        if idx.size and (idx.min() < 0 or idx.max() >= self.num_frames):
+            raise FormatError(self.path, f"frame index out of range [0, {self.num_frames}): {idx.tolist()}")
+        return idx
+
+    def _read_rows(self, name: str, indices) -> np.ndarray:
+        ds = self._file[name]
+        idx = self._indices(indices)
+        out = np.empty((idx.size, *ds.shape[1:]), dtype=ds.dtype)
+        for k, i in enumerate(idx):
+            ds.read_direct(out, np.s_[i], np.s_[k])
+        return out
+
+    def read_images(self, indices) -> np.ndarray:
+        """Images of the given frames: (n, H, W, C) uint8."""
+        return self._read_rows("frames/image", indices)
+
+    def read_depth(self, indices) -> np.ndarray:
+        """GT depth of the given frames: (n, H, W) float32 metres, 0 = invalid."""
+        if not self.has_depth:
+            raise FormatError(self.path, "has no GT depth (/frames/depth)")
+        return self._read_rows("frames/depth", indices)
+
+    def image(self, i: int) -> np.ndarray:
+        """(H, W, C) uint8 image of frame ``i``."""
+        return self.read_images([i])[0]
+
+    def depth_m(self, i: int) -> np.ndarray:
+        """(H, W) float32 GT depth of frame ``i`` in metres, 0 = invalid."""
+        return self.read_depth([i])[0]
+
+    def poses(self, name: str) -> np.ndarray:
+        """(N, 4, 4) float64 T_world_cam of pose source ``name`` (cached)."""
+        if name not in self.pose_sources:
+            raise FormatError(self.path, f"no pose source {name!r}; available: {', '.join(self.pose_sources) or 'none'}")
+        if name not in self._pose_cache:
+            self._pose_cache[name] = self._file["poses"][name][()]
+        return self._pose_cache[name]
+
+    def pose_info(self, name: str) -> dict:
+        """Attributes of a pose source: ``{"metric": bool, "description": str}``."""
+        self.poses(name)
+        attrs = self._file["poses"][name].attrs
+        return {"metric": bool(attrs.get("metric", False)), "description": str(attrs.get("description", ""))}
+
+    def sparse(self, name: str, i: int) -> tuple[np.ndarray, np.ndarray]:
+        """Sparse points of frame ``i``: uv (M, 2) float32 pixels, depth_m (M,) float32 metres."""
+        if name not in self.sparse_sources:
+            raise FormatError(self.path, f"no sparse source {name!r}; available: {', '.join(self.sparse_sources) or 'none'}")
+        self._indices([i])
+        g = self._file["sparse"][name]
+        if name not in self._offset_cache:
+            self._offset_cache[name] = g["offsets"][()]
+        a, b = self._offset_cache[name][i : i + 2]
+        return g["uv"][a:b], g["depth_m"][a:b]
+
+    def imu(self) -> ImuData:
+        """All IMU samples (body frame)."""
+        if "imu" not in self._file:
+            raise FormatError(self.path, "has no IMU data (/imu)")
+        g = self._file["imu"]
+        return ImuData(g["t_ns"][()], g["gyro"][()], g["accel"][()])
+
+    def split(self, name: str) -> np.ndarray:
+        """(n,) int64 frame indices of the named split."""
+        if name not in self.splits:
+            raise FormatError(self.path, f"no split {name!r}; available: {', '.join(self.splits) or 'none'}")
+        return self._file["splits"][name][()]
+
+    def frame(self, i: int, *, pose_sources: TypingSequence[str] | None = None, with_depth: bool = True) -> Frame:
+        """Frame ``i`` with its poses (all sources unless ``pose_sources`` is given)."""
+        names = self.pose_sources if pose_sources is None else list(pose_sources)
+        return Frame(
+            index=int(i),
+            t_ns=int(self.t_ns[i]),
+            image=self.image(i),
+            depth_m=self.depth_m(i) if (with_depth and self.has_depth) else None,
+            K=self.K.copy(),
+            T_world_cam={name: self.poses(name)[i] for name in names},
+        )
+
+    def snippet_centres(self, offsets: TypingSequence[int] = (-1, 0, 1),
+                        candidates: np.ndarray | None = None) -> np.ndarray:
+        """Frame indices ``i`` (from ``candidates``, default all) for which every i + offset exists."""
+        idx = np.arange(self.num_frames) if candidates is None else np.asarray(candidates, dtype=np.int64)
+        lo, hi = min(offsets), max(offsets)
+        return idx[(idx + lo >= 0) & (idx + hi < self.num_frames)]
+
+    def snippet(
+        self,
+        i: int,
+        offsets: TypingSequence[int] = (-1, 0, 1),
+        *,
+        pose_source: str | None = None,
+        sparse_source: str | None = None,
+        with_depth: bool = False,
+    ) -> Snippet:
+        """The frames ``i + offsets`` with poses of ``pose_source`` and the target's extras."""
+        offsets_arr = np.asarray(offsets, dtype=np.int64)
+        if 0 not in offsets_arr:
+            raise ShapeError(f"snippet offsets must contain 0, got {list(offsets)}")
+        idx = self._indices(int(i) + offsets_arr)
+        uv = depth_sparse = None
+        if sparse_source is not None:
+            uv, depth_sparse = self.sparse(sparse_source, int(i))
+        return Snippet(
+            index=int(i),
+            offsets=offsets_arr,
+            ref=int(np.flatnonzero(offsets_arr == 0)[0]),
+            t_ns=self.t_ns[idx],
+            images=self.read_images(idx),
+            K=self.K.copy(),
+            T_world_cam=None if pose_source is None else self.poses(pose_source)[idx],
+            pose_source=pose_source,
+            depth_m=self.depth_m(int(i)) if (with_depth and self.has_depth) else None,
+            sparse_uv=uv,
+            sparse_depth_m=depth_sparse,
+        )
+
+    def info(self) -> dict:
+        """The summary printed by ``depthbench inspect`` (JSON-serialisable)."""
+        return {
+            "dataset": self.dataset,
+            "sequence": self.sequence,
+            "num_frames": self.num_frames,
+            "height": self.height,
+            "width": self.width,
+            "channels": self.channels,
+            "K": self.K.tolist(),
+            "has_depth": self.has_depth,
+            "pose_sources": self.pose_sources,
+            "sparse_sources": self.sparse_sources,
+            "imu_samples": self.imu_samples,
+            "splits": self.splits,
+        }
+

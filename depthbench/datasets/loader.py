@@ -1,0 +1,107 @@
+"""A PyTorch ``Dataset`` of temporal snippets over one or more sequence files.
+
+Each item is a dict of tensors (the keys and shapes are the contract every method relies on)::
+
+    "images"          (S, C, H, W) float32 in [0, 1], frames i + offsets (C = 1 or 3)
+    "K"               (3, 3) float32 pixels
+    "T_world_cam"     (S, 4, 4) float32, poses of ``pose_source`` (absent if pose_source is None)
+    "depth_m"         (1, H, W) float32 GT depth of the target, 0 = invalid (only if with_depth)
+    "sparse_depth_m"  (1, H, W) float32 sparse depths splatted to their nearest pixel, 0 = none
+                      (only if sparse_source is given)
+    "index"           () int64 target frame index;  "sequence_id" () int64 position in ``paths``
+
+S = len(offsets) and position ``ref`` (where offsets == 0) is the target frame. Files are opened
+lazily, once per worker process (see :class:`~depthbench.datasets.format.Sequence`).
+"""
+
+from __future__ import annotations
+
+import os
+from typing import Sequence as TypingSequence
+
+import numpy as np
+import torch
+from torch.utils.data import Dataset
+
+from depthbench.datasets.format import Sequence
+
+__all__ = ["SnippetDataset", "splat_sparse"]
+
+
+def splat_sparse(uv: np.ndarray, depth_m: np.ndarray, height: int, width: int) -> np.ndarray:
+    """Sparse points to a (H, W) float32 map: each depth at its nearest pixel, 0 elsewhere.
+
+    Args:
+        uv: (M, 2) float32 pixel coordinates (u right, v down, pixel centres at integers).
+        depth_m: (M,) float32 metres.
+    Where two points share a pixel the nearer one is kept.
+    """
+    out = np.zeros((height, width), dtype=np.float32)
+    if len(depth_m) == 0:
+        return out
+    u = np.rint(uv[:, 0]).astype(np.int64)
+    v = np.rint(uv[:, 1]).astype(np.int64)
+    keep = (u >= 0) & (u < width) & (v >= 0) & (v < height) & (depth_m > 0)
+    u, v, d = u[keep], v[keep], depth_m[keep]
+    order = np.argsort(-d)  # far first, so nearer points overwrite
+    out[v[order], u[order]] = d[order]
+    return out
+
+
+class SnippetDataset(Dataset):
+    """Snippets ``i + offsets`` from several sequence files.
+
+    Args:
+        paths: sequence files (or open :class:`Sequence` objects).
+        offsets: frame offsets of a snippet, containing 0 (default t-1, t, t+1).
+        split: per-file split name to draw target frames from (None: every frame).
+        pose_source: name of the pose source to return (None: no poses).
+        sparse_source: name of a sparse source to splat into ``sparse_depth_m`` (None: none).
+        with_depth: include the target's GT depth (evaluation only; never for training losses).
+    """
+
+    def __init__(
+        self,
+        paths: TypingSequence[str | os.PathLike | Sequence],
+        *,
+        offsets: TypingSequence[int] = (-1, 0, 1),
+        split: str | None = None,
+        pose_source: str | None = None,
+        sparse_source: str | None = None,
+        with_depth: bool = False,
+    ):
+        self.sequences = [p if isinstance(p, Sequence) else Sequence(p) for p in paths]
+        self.offsets = tuple(int(o) for o in offsets)
+        self.pose_source = pose_source
+        self.sparse_source = sparse_source
+        self.with_depth = with_depth
+        items = []
+        for sid, seq in enumerate(self.sequences):
+            candidates = seq.split(split) if split is not None else None
+            centres = seq.snippet_centres(self.offsets, candidates)
+            items.append(np.stack([np.full(len(centres), sid), centres], axis=1))
+        self.items = np.concatenate(items, axis=0) if items else np.zeros((0, 2), np.int64)
+
+    def __len__(self) -> int:
+        return int(self.items.shape[0])
+
+    def __getitem__(self, k: int) -> dict[str, torch.Tensor]:
+        sid, i = (int(x) for x in self.items[k])
+        seq = self.sequences[sid]
+        snip = seq.snippet(i, self.offsets, pose_source=self.pose_source, sparse_source=self.sparse_source,
+                           with_depth=self.with_depth)
+        images = torch.from_numpy(snip.images).permute(0, 3, 1, 2).float().div_(255.0)
+        out = {
+            "images": images,
+            "K": torch.from_numpy(snip.K).float(),
+            "index": torch.tensor(i, dtype=torch.int64),
+            "sequence_id": torch.tensor(sid, dtype=torch.int64),
+        }
+        if snip.T_world_cam is not None:
+            out["T_world_cam"] = torch.from_numpy(snip.T_world_cam).float()
+        if snip.depth_m is not None:
+            out["depth_m"] = torch.from_numpy(snip.depth_m)[None]
+        if snip.sparse_uv is not None:
+            out["sparse_depth_m"] = torch.from_numpy(
+                splat_sparse(snip.sparse_uv, snip.sparse_depth_m, seq.height, seq.width))[None]
+        return out

@@ -1,0 +1,22 @@
+"""The dataset adapters, declared by name (imported lazily on use)."""
+
+from __future__ import annotations
+
+from depthbench.core.registry import Registry
+
+__all__ = ["DATASETS"]
+
+DATASETS: Registry = Registry("dataset")
+
+DATASETS.declare("euroc", "depthbench.datasets.euroc:EurocAdapter",
+                 "EuRoC MAV: ASL folders and ROS1 bags, cam0, Vicon-room GT depth", status="planned")
+DATASETS.declare("openloris", "depthbench.datasets.openloris:OpenLorisAdapter",
+                 "OpenLORIS-Scene: packages and ROS1 bags, D435i colour + aligned depth", status="planned")
+DATASETS.declare("scannet", "depthbench.datasets.scannet:ScanNetAdapter",
+                 "ScanNet v2: .sens files and exported folders", status="planned")
+DATASETS.declare("advio", "depthbench.datasets.advio:AdvioAdapter",
+                 "ADVIO: iPhone video, ARKit and GT poses (no GT depth)", status="planned")
+DATASETS.declare("colmap", "depthbench.datasets.colmap:ColmapAdapter",
+                 "a COLMAP sparse model plus its images: your own data", status="planned")
+DATASETS.declare("synthetic", "depthbench.datasets.synthetic:SyntheticAdapter",
+                 "depthbench's synthetic world rendered straight into the format", status="planned")

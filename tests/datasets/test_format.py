@@ -1,0 +1,166 @@
+"""The HDF5 sequence format: writer, reader, snippets, atomic output."""
+
+from __future__ import annotations
+
+import pickle
+
+import numpy as np
+import pytest
+
+from depthbench.core.errors import FormatError, ShapeError
+from depthbench.datasets.format import FORMAT_NAME, Sequence, SequenceWriter, sequence_path
+from depthbench.datasets.loader import SnippetDataset, splat_sparse
+from depthbench.datasets.validate import validate_file
+
+K = np.array([[50.0, 0.0, 31.5], [0.0, 50.0, 23.5], [0.0, 0.0, 1.0]])
+
+
+def test_round_trip(small_sequence):
+    seq = Sequence(small_sequence)
+    assert (seq.dataset, seq.sequence, seq.num_frames) == ("synthetic", "seq", 6)
+    assert (seq.height, seq.width, seq.channels) == (48, 64, 3)
+    np.testing.assert_array_equal(seq.K, K)
+    np.testing.assert_array_equal(seq.t_ns, 1_000_000_000 + np.arange(6) * 50_000_000)
+    assert seq.pose_sources == ["gt", "vio-sim"] and seq.sparse_sources == ["vio-sim"]
+    assert seq.has_depth and seq.imu_samples == 24 and seq.splits == ["test"]
+    np.testing.assert_allclose(seq.poses("gt")[:, 0, 3], 0.1 * np.arange(6))
+    np.testing.assert_allclose(seq.poses("vio-sim")[:, 0, 3], 0.101 * np.arange(6))
+    assert seq.pose_info("gt") == {"metric": True, "description": "ground truth"}
+    assert seq.depth_m(4)[0, 0] == pytest.approx(2.4)
+    uv, d = seq.sparse("vio-sim", 2)
+    np.testing.assert_array_equal(uv, [[1, 2], [10, 20], [30, 5]])
+    np.testing.assert_array_equal(d, [4.0, 4.0, 4.0])
+    assert seq.sparse("vio-sim", 3)[0].shape == (1, 2)
+    np.testing.assert_array_equal(seq.split("test"), [1, 3])
+    imu = seq.imu()
+    assert len(imu) == 24 and imu.accel[0, 2] == pytest.approx(9.81)
+    assert seq.raw_params == {"fx": 50.0}
+    assert seq.read_images([0, 5]).shape == (2, 48, 64, 3)
+
+
+def test_image_bytes_survive_compression(tmp_path):
+    rng = np.random.default_rng(1)
+    images = rng.integers(0, 256, (3, 20, 30, 1), dtype=np.uint8)
+    depth = rng.uniform(0.1, 10, (3, 20, 30)).astype(np.float32)
+    path = tmp_path / "a.h5"
+    for compression in ("gzip", "lzf", "none"):
+        with SequenceWriter(path, dataset="d", sequence="s", K=K, width=30, height=20, channels=1,
+                            compression=compression) as w:
+            for i in range(3):
+                w.add_frame(i + 1, images[i, ..., 0], depth_m=depth[i])
+        seq = Sequence(path)
+        np.testing.assert_array_equal(seq.read_images([0, 1, 2]), images)
+        np.testing.assert_array_equal(seq.read_depth([0, 1, 2]), depth)
+        seq.close()
+
+
+def test_snippet(small_sequence):
+    seq = Sequence(small_sequence)
+    np.testing.assert_array_equal(seq.snippet_centres((-1, 0, 1)), [1, 2, 3, 4])
+    np.testing.assert_array_equal(seq.snippet_centres((-2, 0), candidates=[0, 1, 2, 5]), [2, 5])
+    s = seq.snippet(2, pose_source="gt", sparse_source="vio-sim", with_depth=True)
+    assert s.ref == 1 and s.images.shape == (3, 48, 64, 3)
+    np.testing.assert_allclose(s.T_world_cam[:, 0, 3], [0.1, 0.2, 0.3])
+    np.testing.assert_array_equal(s.t_ns, seq.t_ns[[1, 2, 3]])
+    np.testing.assert_array_equal(s.images[1], seq.image(2))
+    assert s.depth_m[0, 0] == pytest.approx(2.2) and s.sparse_depth_m.tolist() == [4.0, 4.0, 4.0]
+    with pytest.raises(FormatError, match="out of range"):
+        seq.snippet(0)
+    with pytest.raises(ShapeError, match="must contain 0"):
+        seq.snippet(2, (-1, 1))
+
+
+def test_reader_pickles_without_handle_and_reopens(small_sequence):
+    seq = Sequence(small_sequence)
+    seq.image(0)
+    clone = pickle.loads(pickle.dumps(seq))
+    assert clone._h5 is None
+    np.testing.assert_array_equal(clone.image(3), seq.image(3))
+
+
+def test_snippet_dataset(small_sequence):
+    ds = SnippetDataset([small_sequence, small_sequence], split="test", pose_source="vio-sim",
+                        sparse_source="vio-sim", with_depth=True)
+    assert len(ds) == 4  # targets 1 and 3 of each file
+    item = ds[1]
+    assert item["images"].shape == (3, 3, 48, 64) and item["images"].dtype.is_floating_point
+    assert int(item["index"]) == 3 and int(item["sequence_id"]) == 0
+    np.testing.assert_allclose(item["T_world_cam"][:, 0, 3].numpy(), [0.202, 0.303, 0.404], rtol=1e-6)
+    assert float(item["images"].max()) <= 1.0
+    assert item["depth_m"].shape == (1, 48, 64) and float(item["depth_m"][0, 0, 0]) == pytest.approx(2.3)
+    sparse = item["sparse_depth_m"][0].numpy()
+    assert sparse[2, 1] == pytest.approx(5.0) and np.count_nonzero(sparse) == 1
+
+
+def test_splat_sparse_keeps_nearest():
+    uv = np.array([[1.2, 0.8], [0.9, 1.1], [5.0, 5.0], [-3.0, 0.0]], np.float32)
+    out = splat_sparse(uv, np.array([3.0, 2.0, 4.0, 1.0], np.float32), 4, 4)
+    assert out[1, 1] == 2.0 and np.count_nonzero(out) == 1
+
+
+def test_crash_leaves_no_file(tmp_path):
+    path = tmp_path / "x" / "s.h5"
+    with pytest.raises(RuntimeError):
+        with SequenceWriter(path, dataset="d", sequence="s", K=K, width=8, height=4, channels=1) as w:
+            w.add_frame(1, np.zeros((4, 8), np.uint8))
+            assert (tmp_path / "x" / "s.h5.partial").exists()
+            raise RuntimeError("crash in the middle")
+    assert not path.exists() and not (tmp_path / "x" / "s.h5.partial").exists()
+
+
+def test_empty_sequence_is_rejected(tmp_path):
+    path = tmp_path / "s.h5"
+    with pytest.raises(FormatError, match="empty sequence"):
+        with SequenceWriter(path, dataset="d", sequence="s", K=K, width=8, height=4, channels=1):
+            pass
+    assert not path.exists()
+
+
+def test_writer_rejects_bad_frames(tmp_path):
+    w = SequenceWriter(tmp_path / "s.h5", dataset="d", sequence="s", K=K, width=8, height=4, channels=1)
+    w.add_frame(10, np.zeros((4, 8), np.uint8), poses={"gt": np.eye(4)})
+    with pytest.raises(ShapeError, match="not greater than the previous"):
+        w.add_frame(10, np.zeros((4, 8), np.uint8), poses={"gt": np.eye(4)})
+    with pytest.raises(ShapeError, match=r"image: expected shape \(4, 8, 1\)"):
+        w.add_frame(11, np.zeros((4, 9), np.uint8), poses={"gt": np.eye(4)})
+    with pytest.raises(ShapeError, match="expected uint8"):
+        w.add_frame(11, np.zeros((4, 8), np.float32), poses={"gt": np.eye(4)})
+    with pytest.raises(ShapeError, match="pose sources"):
+        w.add_frame(11, np.zeros((4, 8), np.uint8))
+    with pytest.raises(ShapeError, match="depth given for some frames"):
+        w.add_frame(11, np.zeros((4, 8), np.uint8), depth_m=np.ones((4, 8)), poses={"gt": np.eye(4)})
+    w.set_poses("vio", np.stack([np.eye(4)] * 2), metric=True)
+    with pytest.raises(ShapeError, match="2 poses for 1 frames"):
+        w.close()
+    assert not (tmp_path / "s.h5").exists() and not (tmp_path / "s.h5.partial").exists()
+
+
+def test_reader_rejects_foreign_files(tmp_path):
+    import h5py
+
+    path = tmp_path / "other.h5"
+    with h5py.File(path, "w") as f:
+        f.attrs["format"] = "something-else"
+    with pytest.raises(FormatError, match="not a depthbench sequence"):
+        Sequence(path)
+    with pytest.raises(FormatError, match="no such file"):
+        Sequence(tmp_path / "missing.h5")
+    (tmp_path / "text.h5").write_text("hello")
+    with pytest.raises(FormatError, match="cannot open as HDF5"):
+        Sequence(tmp_path / "text.h5")
+
+
+def test_written_file_validates_and_has_documented_attrs(small_sequence):
+    import h5py
+
+    assert validate_file(small_sequence) == []
+    with h5py.File(small_sequence) as f:
+        assert f.attrs["format"] == FORMAT_NAME and f.attrs["format_version"] == 1
+        assert f.attrs["created_with"].startswith("depthbench ")
+        assert f["frames/image"].chunks == (1, 48, 64, 3)
+        assert f["frames/image"].compression == "gzip" and f["frames/depth"].shuffle
+        np.testing.assert_array_equal(f["sparse/vio-sim/offsets"][()], [0, 1, 3, 6, 7, 9, 12])
+
+
+def test_sequence_path():
+    assert str(sequence_path("root", "euroc", "V1_01_easy")) == "root/euroc/V1_01_easy.h5"
