@@ -92,7 +92,8 @@ def main() -> None:
             seq.depth_m(i)
         t_read = time.perf_counter() - t0
         raw = images.nbytes + depths.nbytes
-        print(f"\nSequenceWriter default: ratio {raw / path.stat().st_size:.2f}, write {args.frames / t_write:.1f} f/s, "
+        print(f"\nSequenceWriter default: ratio {raw / path.stat().st_size:.2f}, "
+              f"write {args.frames / t_write:.1f} f/s, "
               f"read image+depth {args.frames / t_read:.1f} f/s")
 
 

@@ -23,9 +23,11 @@ from __future__ import annotations
 import contextlib
 import json
 import os
+from collections.abc import Iterable
+from collections.abc import Sequence as TypingSequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Iterable, Sequence as TypingSequence
+from typing import Any
 
 import h5py
 import numpy as np
@@ -598,7 +600,8 @@ class Sequence:
     def poses(self, name: str) -> np.ndarray:
         """(N, 4, 4) float64 T_world_cam of pose source ``name`` (cached)."""
         if name not in self.pose_sources:
-            raise FormatError(self.path, f"no pose source {name!r}; available: {', '.join(self.pose_sources) or 'none'}")
+            known = ", ".join(self.pose_sources) or "none"
+            raise FormatError(self.path, f"no pose source {name!r}; available: {known}")
         if name not in self._pose_cache:
             self._pose_cache[name] = self._file["poses"][name][()]
         return self._pose_cache[name]
@@ -612,7 +615,8 @@ class Sequence:
     def sparse(self, name: str, i: int) -> tuple[np.ndarray, np.ndarray]:
         """Sparse points of frame ``i``: uv (M, 2) float32 pixels, depth_m (M,) float32 metres."""
         if name not in self.sparse_sources:
-            raise FormatError(self.path, f"no sparse source {name!r}; available: {', '.join(self.sparse_sources) or 'none'}")
+            known = ", ".join(self.sparse_sources) or "none"
+            raise FormatError(self.path, f"no sparse source {name!r}; available: {known}")
         self._indices([i])
         g = self._file["sparse"][name]
         if name not in self._offset_cache:

@@ -17,7 +17,7 @@ lazily, once per worker process (see :class:`~depthbench.datasets.format.Sequenc
 from __future__ import annotations
 
 import os
-from typing import Sequence as TypingSequence
+from collections.abc import Sequence as TypingSequence
 
 import numpy as np
 import torch

@@ -9,7 +9,7 @@ __all__ = ["DATASETS"]
 DATASETS: Registry = Registry("dataset")
 
 DATASETS.declare("euroc", "depthbench.datasets.euroc:EurocAdapter",
-                 "EuRoC MAV: ASL folders and ROS1 bags, cam0, Vicon-room GT depth", status="planned")
+                 "EuRoC MAV: ASL folders and ROS1 bags, cam0, Vicon-room GT depth")
 DATASETS.declare("openloris", "depthbench.datasets.openloris:OpenLorisAdapter",
                  "OpenLORIS-Scene: packages and ROS1 bags, D435i colour + aligned depth", status="planned")
 DATASETS.declare("scannet", "depthbench.datasets.scannet:ScanNetAdapter",

@@ -145,7 +145,8 @@ class _Checker:
                 if not (K[0, 0] > 0 and K[1, 1] > 0):
                     self.bad("/camera/K", f"focal lengths must be positive (fx={K[0, 0]}, fy={K[1, 1]})")
                 if not np.allclose(K[2], [0, 0, 1]) or K[1, 0] != 0:
-                    self.bad("/camera/K", f"expected an upper-triangular pinhole matrix with last row (0, 0, 1), got {K.tolist()}")
+                    self.bad("/camera/K", "expected an upper-triangular pinhole matrix with last row (0, 0, 1), "
+                                          f"got {K.tolist()}")
         T = self.dataset("camera/T_body_cam", dtype=np.float64, ndim=2)
         if T is not None:
             T = T[()]
@@ -165,7 +166,8 @@ class _Checker:
         bad = (ortho > ROTATION_TOL) | (np.abs(det - 1) > ROTATION_TOL)
         if bad.any():
             i = int(np.flatnonzero(bad)[0])
-            self.bad(where, f"rotation at frame {i} is not orthonormal (|R^T R - I| = {ortho[i]:.2e}, det = {det[i]:.6f})")
+            self.bad(where, f"rotation at frame {i} is not orthonormal "
+                            f"(|R^T R - I| = {ortho[i]:.2e}, det = {det[i]:.6f})")
         last = np.abs(T[:, 3] - np.array([0, 0, 0, 1.0])).max(axis=1)
         if (last > 0).any():
             self.bad(where, f"last row at frame {int(np.flatnonzero(last > 0)[0])} is not (0, 0, 0, 1)")

@@ -65,10 +65,18 @@ def test_project_error_is_one_line_exit_2(tmp_path, capsys):
 
 
 def test_not_built_commands_say_so(capsys):
-    for name in ("prepare", "run", "predict"):
+    for name in ("run", "predict"):
         assert main([name, "euroc"]) == 2
         err = capsys.readouterr().err
         assert err.count("\n") == 1 and "not built yet" in err
+
+
+def test_prepare_without_src_says_where_to_get_the_data(capsys):
+    assert main(["prepare", "euroc"]) == 2
+    out = capsys.readouterr().out
+    assert "projects.asl.ethz.ch" in out and "mav0/" in out and "--src PATH" in out
+    assert main(["prepare", "nope"]) == 2
+    assert "unknown dataset 'nope'" in capsys.readouterr().err
 
 
 def test_unexpected_error_gives_traceback_exit_1(tmp_path):
@@ -85,6 +93,6 @@ def test_unexpected_error_gives_traceback_exit_1(tmp_path):
 
 
 def test_console_script_runs():
-    exe = shutil.which("depthbench") or str((__import__("pathlib").Path(sys.executable).parent / "depthbench"))
+    exe = shutil.which("depthbench") or str(__import__("pathlib").Path(sys.executable).parent / "depthbench")
     proc = subprocess.run([exe, "--version"], capture_output=True, text=True)
     assert proc.returncode == 0 and proc.stdout.startswith("depthbench 0.")

@@ -1,0 +1,368 @@
+"""The adapter contract and the one conversion driver every adapter shares.
+
+An adapter knows a dataset's native layout and nothing else::
+
+    class MyAdapter(Adapter):
+        name = "mydata"
+        def discover(self, src) -> list[SourceSequence]: ...     # what sequences are under src
+        def open(self, source, options) -> NativeSequence: ...   # timestamps, poses, camera, loaders
+
+The driver (:func:`convert`) does the rest identically for every dataset: ``--stride``,
+``--poses`` imports, dropping and counting frames that a pose source does not cover, the image
+pipeline (undistort to pinhole, resize to ``--size`` with K updated), parallel decoding with
+``--workers``, the progress bar, atomic writing and the one-line summary.
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+from collections import Counter
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+
+from depthbench.core.errors import InputError
+from depthbench.datasets.format import DEFAULT_COMPRESSION, ImuData, SequenceWriter, sequence_path
+from depthbench.datasets.posefiles import poses_at_times, read_trajectory
+from depthbench.geometry.cameras import PinholeCamera, resize_intrinsics
+from depthbench.geometry.undistort import UndistortMap, pinhole_target
+
+__all__ = [
+    "Adapter",
+    "PrepareOptions",
+    "SourceSequence",
+    "PoseSource",
+    "NativeSequence",
+    "ImagePipeline",
+    "ConversionReport",
+    "convert",
+    "find_sequences",
+    "parse_size",
+]
+
+
+def parse_size(text: str) -> tuple[int, int]:
+    """Parse ``"HxW"`` (e.g. ``"256x384"``) into (height, width)."""
+    try:
+        h, w = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise InputError(None, f"--size must be HxW, e.g. 256x384, got {text!r}") from None
+    if h <= 0 or w <= 0:
+        raise InputError(None, f"--size must be positive, got {text!r}")
+    return h, w
+
+
+@dataclass(frozen=True)
+class PrepareOptions:
+    """Options of ``depthbench prepare`` common to every adapter.
+
+    Attributes:
+        size: (height, width) of the stored images; None keeps the undistorted native size
+            (adapters may set their own default, e.g. EuRoC 256x384 as the paper).
+        stride: keep every ``stride``-th frame.
+        poses: ``FILE[:NAME]`` trajectory imports (TUM / EuRoC / VINS-Mono / ADVIO CSV), each
+            stored as ``/poses/NAME`` (default name ``imported``), metric.
+        workers: processes decoding and undistorting frames (1 = in this process).
+        sequences: names to convert (None: every sequence found).
+        scale: metric scale factor for up-to-scale sources (COLMAP).
+        compression: chunk compression of the written file.
+    """
+
+    size: tuple[int, int] | None = None
+    stride: int = 1
+    poses: tuple[str, ...] = ()
+    workers: int = 1
+    sequences: tuple[str, ...] | None = None
+    scale: float | None = None
+    compression: str = DEFAULT_COMPRESSION
+
+    def __post_init__(self):
+        if self.stride < 1:
+            raise InputError(None, f"--stride must be >= 1, got {self.stride}")
+        if self.workers < 1:
+            raise InputError(None, f"--workers must be >= 1, got {self.workers}")
+
+
+@dataclass
+class SourceSequence:
+    """A sequence found under ``--src``: its name, where it is and in which native form."""
+
+    name: str
+    path: Path
+    kind: str = ""
+    info: dict = field(default_factory=dict)
+
+
+@dataclass
+class PoseSource:
+    """A whole pose source for the frames of a :class:`NativeSequence`.
+
+    Attributes:
+        T_world_cam: (N, 4, 4) float64.
+        valid: (N,) bool, False for frames the source does not cover (they are dropped).
+        metric: True if the poses are in metres.
+        description: stored in the file.
+    """
+
+    T_world_cam: np.ndarray
+    valid: np.ndarray
+    metric: bool
+    description: str
+
+
+@dataclass
+class NativeSequence:
+    """What an adapter reads from a native sequence before any frame data.
+
+    Attributes:
+        name: sequence name (file name of the output).
+        t_ns: (N,) int64 frame timestamps (native order; must be strictly increasing after the
+            adapter's own drops).
+        refs: N picklable frame references handed to ``load_frame`` (e.g. file paths).
+        load_frame: ``load_frame(ref) -> (image, depth_m or None)`` with the raw image (H, W[, C])
+            uint8 of ``camera`` and, where the dataset has it, raw depth in metres (0 = invalid).
+            Must be a picklable top-level function (it runs in worker processes).
+        camera: the raw (possibly distorted) camera model.
+        T_body_cam: (4, 4) camera-to-body extrinsic.
+        channels: 1 or 3 channels stored.
+        poses: name -> PoseSource (``gt`` first where the dataset has ground truth).
+        imu: IMU samples or None.
+        dropped: frames the adapter already dropped, by reason.
+        notes: lines printed after the summary (fallbacks, conventions chosen).
+        depth_renderer: optional ``f(T_world_cam (4,4), K (3,3), height, width) -> (H, W)``
+            float32 GT depth for datasets whose GT comes from a point cloud (EuRoC); run in the
+            main process.
+        sparse: optional ``f(frame_index, image, depth_m) -> {name: (uv, depth_m)}`` per stored
+            frame (after resizing), e.g. ScanNet's ``gt-sample-100``.
+        splits: optional ``f(kept_t_ns) -> {name: indices}`` computed on the kept frames.
+        attrs: extra root attributes.
+        raw_params: the original calibration, stored as JSON.
+        raw_model: the original camera model name.
+        source: how the sequence was read (stored in the file's ``source`` attribute).
+    """
+
+    name: str
+    t_ns: np.ndarray
+    refs: list
+    load_frame: Callable[[Any], tuple[np.ndarray, np.ndarray | None]]
+    camera: PinholeCamera
+    T_body_cam: np.ndarray
+    channels: int
+    poses: dict[str, PoseSource] = field(default_factory=dict)
+    imu: ImuData | None = None
+    dropped: Counter = field(default_factory=Counter)
+    notes: list[str] = field(default_factory=list)
+    depth_renderer: Callable | None = None
+    sparse: Callable | None = None
+    splits: Callable | None = None
+    attrs: dict = field(default_factory=dict)
+    raw_params: dict = field(default_factory=dict)
+    raw_model: str = "pinhole"
+    source: str = ""
+
+
+class Adapter:
+    """Base class of dataset adapters (see the module docstring)."""
+
+    #: registry name, e.g. "euroc"
+    name: str = ""
+    #: default stored size (height, width), or None for the undistorted native size
+    default_size: tuple[int, int] | None = None
+    #: printed by ``depthbench prepare NAME`` without ``--src``: where to get the data, its layout
+    help_text: str = ""
+
+    def discover(self, src: Path) -> list[SourceSequence]:
+        raise NotImplementedError
+
+    def open(self, source: SourceSequence, options: PrepareOptions) -> NativeSequence:
+        raise NotImplementedError
+
+
+class ImagePipeline:
+    """Undistort a raw camera's images to a pinhole view, then resize to the stored size.
+
+    The pinhole target has the raw image size and ``alpha = 0`` (every pixel sees the scene, no
+    black border); the resize uses area averaging for images and nearest neighbour for depth,
+    and K follows the resize with the pixel-centre convention.
+
+    Args:
+        camera: raw camera model (pinhole, radial-tangential or Kannala-Brandt).
+        size: (height, width) to store, or None for the raw size.
+    """
+
+    def __init__(self, camera: PinholeCamera, size: tuple[int, int] | None):
+        self.raw = camera
+        if type(camera) is PinholeCamera:
+            self.undistort = None
+            pinhole = camera
+        else:
+            pinhole = pinhole_target(camera, camera.width, camera.height, alpha=0.0)
+            self.undistort = UndistortMap(camera, pinhole)
+        self.pinhole = pinhole
+        self.height, self.width = size if size is not None else (camera.height, camera.width)
+        self.K = resize_intrinsics(pinhole.K, (pinhole.height, pinhole.width), (self.height, self.width))
+
+    def _resize(self, image: np.ndarray, interpolation: int) -> np.ndarray:
+        if image.shape[:2] == (self.height, self.width):
+            return image
+        out = cv2.resize(image, (self.width, self.height), interpolation=interpolation)
+        return out[..., None] if image.ndim == 3 and out.ndim == 2 else out
+
+    def image(self, image: np.ndarray) -> np.ndarray:
+        """(H_raw, W_raw[, C]) uint8 raw image -> (H, W[, C]) uint8 stored image."""
+        if self.undistort is not None:
+            image = self.undistort.apply(image)
+        shrink = self.height < image.shape[0] or self.width < image.shape[1]
+        return self._resize(image, cv2.INTER_AREA if shrink else cv2.INTER_LINEAR)
+
+    def depth(self, depth_m: np.ndarray) -> np.ndarray:
+        """(H_raw, W_raw) float32 raw depth (0 = invalid) -> (H, W) float32, nearest neighbour."""
+        if self.undistort is not None:
+            depth_m = self.undistort.apply_nearest(depth_m)
+        return self._resize(depth_m.astype(np.float32, copy=False), cv2.INTER_NEAREST)
+
+
+@dataclass
+class ConversionReport:
+    """What one converted sequence produced."""
+
+    sequence: str
+    path: Path
+    kept: int
+    dropped: Counter
+    notes: list[str]
+
+    def summary_line(self) -> str:
+        total = sum(self.dropped.values())
+        reasons = ", ".join(f"{n} {why}" for why, n in sorted(self.dropped.items(), key=lambda kv: -kv[1]))
+        dropped = f"{total} dropped ({reasons})" if total else "0 dropped"
+        return f"{self.sequence}: {self.kept} frames kept, {dropped} -> {self.path}"
+
+
+# -- worker-process state ------------------------------------------------------------------------
+_WORKER: dict = {}
+
+
+def _worker_init(load_frame, pipeline: ImagePipeline) -> None:
+    _WORKER["load"] = load_frame
+    _WORKER["pipeline"] = pipeline
+
+
+def _process(ref) -> tuple[np.ndarray, np.ndarray | None]:
+    image, depth = _WORKER["load"](ref)
+    pipe: ImagePipeline = _WORKER["pipeline"]
+    return pipe.image(image), (None if depth is None else pipe.depth(depth))
+
+
+def _parse_pose_arg(arg: str) -> tuple[Path, str]:
+    # FILE[:NAME] where FILE may itself contain ':' only if NAME is given
+    path, sep, name = arg.rpartition(":")
+    if not sep or "/" in name or not name or not path:
+        return Path(arg), "imported"
+    return Path(path), name
+
+
+def _keep(native: NativeSequence, mask: np.ndarray, reason: str) -> None:
+    mask = np.asarray(mask, dtype=bool)
+    n_drop = int((~mask).sum())
+    if n_drop:
+        native.dropped[reason] += n_drop
+    native.t_ns = native.t_ns[mask]
+    native.refs = [r for r, k in zip(native.refs, mask) if k]
+    for src in native.poses.values():
+        src.T_world_cam = src.T_world_cam[mask]
+        src.valid = src.valid[mask]
+
+
+def convert(adapter: Adapter, source: SourceSequence, out_root: Path, options: PrepareOptions,
+            *, progress: bool = True) -> ConversionReport:
+    """Convert one native sequence into ``<out_root>/<adapter.name>/<sequence>.h5``.
+
+    Nothing is left under the final name unless the whole sequence was written and validated.
+    """
+    from tqdm import tqdm
+
+    native = adapter.open(source, options)
+    if options.stride > 1:
+        keep = np.zeros(len(native.t_ns), dtype=bool)
+        keep[:: options.stride] = True
+        _keep(native, keep, f"skipped by --stride {options.stride}")
+    for arg in options.poses:
+        path, name = _parse_pose_arg(arg)
+        traj = read_trajectory(path)
+        T, valid = poses_at_times(traj, native.t_ns, native.T_body_cam)
+        native.poses[name] = PoseSource(T, valid, True, f"imported from {path.name} ({traj.format} format), "
+                                                       "body poses composed with T_body_cam, slerp at image times")
+    for name, src in native.poses.items():
+        _keep(native, src.valid, f"outside the {name} poses' time range")
+    if len(native.t_ns) == 0:
+        reasons = ", ".join(f"{n} {w}" for w, n in native.dropped.items()) or "no frames found"
+        raise InputError(source.path, f"empty sequence: no frame left to convert ({reasons})")
+    size = options.size or adapter.default_size
+    pipeline = ImagePipeline(native.camera, size)
+    out_path = sequence_path(out_root, adapter.name, native.name)
+    writer = SequenceWriter(
+        out_path, dataset=adapter.name, sequence=native.name, K=pipeline.K, width=pipeline.width,
+        height=pipeline.height, channels=native.channels, T_body_cam=native.T_body_cam,
+        raw_model=native.raw_model, raw_params=native.raw_params,
+        source=native.source or f"depthbench prepare {adapter.name} from {source.path}",
+        compression=options.compression,
+    )
+    try:
+        for name, src in native.poses.items():
+            writer.declare_pose_source(name, metric=src.metric, description=src.description)
+        pool = None
+        if options.workers > 1:
+            ctx = mp.get_context("fork" if "fork" in mp.get_all_start_methods() else "spawn")
+            pool = ctx.Pool(options.workers, initializer=_worker_init, initargs=(native.load_frame, pipeline))
+            frames = pool.imap(_process, native.refs, chunksize=4)
+        else:
+            _worker_init(native.load_frame, pipeline)
+            frames = map(_process, native.refs)
+        bar = tqdm(total=len(native.refs), desc=native.name, unit="frame", disable=not progress, leave=False)
+        try:
+            for i, (image, depth) in enumerate(frames):
+                poses = {name: src.T_world_cam[i] for name, src in native.poses.items()}
+                if native.depth_renderer is not None and "gt" in poses:
+                    depth = native.depth_renderer(poses["gt"], pipeline.K, pipeline.height, pipeline.width)
+                sparse = native.sparse(i, image, depth) if native.sparse is not None else None
+                writer.add_frame(int(native.t_ns[i]), image, depth_m=depth, poses=poses, sparse=sparse)
+                bar.update()
+        finally:
+            bar.close()
+            if pool is not None:
+                pool.terminate()
+        if native.imu is not None and len(native.imu):
+            writer.add_imu(native.imu.t_ns, native.imu.gyro, native.imu.accel)
+        if native.splits is not None:
+            for name, idx in native.splits(native.t_ns).items():
+                writer.add_split(name, idx)
+        for key, value in native.attrs.items():
+            writer.set_attr(key, value)
+        writer.close()
+    except BaseException:
+        writer.abort()
+        raise
+    return ConversionReport(native.name, out_path, len(native.t_ns), native.dropped, native.notes)
+
+
+def find_sequences(adapter: Adapter, src: Path, names: tuple[str, ...] | None) -> list[SourceSequence]:
+    """``adapter.discover(src)`` filtered to ``names``; unknown names and empty results raise."""
+    if not Path(src).exists():
+        raise InputError(src, f"no such folder (expected the {adapter.name} dataset here)")
+    found = adapter.discover(Path(src))
+    if names:
+        known = {s.name: s for s in found}
+        missing = [n for n in names if n not in known]
+        if missing:
+            raise InputError(src, f"sequence(s) {', '.join(missing)} not found; found: "
+                                  f"{', '.join(known) or 'none'}")
+        found = [known[n] for n in names]
+    if not found:
+        raise InputError(src, f"no {adapter.name} sequence found; expected layout:\n{adapter.help_text}")
+    return found
+

@@ -1,0 +1,170 @@
+"""Trajectory files users import as pose sources: TUM, EuRoC ASL CSV, VINS-Mono CSV, ADVIO CSV.
+
+The format is detected from the content, never from the file name:
+
+=========  ===============================================  ============  ==========  =========
+format     row                                              separator     time        quaternion
+=========  ===============================================  ============  ==========  =========
+tum        ``t tx ty tz qx qy qz qw`` (exactly 8 columns)   spaces        float s     x,y,z,w
+euroc      ``#timestamp...`` header, then ``t_ns, p, q...`` commas        int ns      w,x,y,z
+vins       ``t_ns,px,py,pz,qw,qx,qy,qz[,vx,vy,vz],``        commas        ns (float)  w,x,y,z
+advio      ``t, px, py, pz, qw, qx, qy, qz`` (no header)    commas        float s     w,x,y,z
+=========  ===============================================  ============  ==========  =========
+
+Each gives the pose of the tracked body in its world frame, ``T_world_body``. Times are parsed
+from the text exactly (no float rounding of nanoseconds). Any problem raises
+:class:`~depthbench.core.errors.InputError` naming the file and line.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from decimal import Decimal, InvalidOperation
+from pathlib import Path
+
+import numpy as np
+
+from depthbench.core.errors import InputError
+from depthbench.geometry.rotations import (
+    check_unit_quaternions,
+    compose_poses_np,
+    interpolate_poses,
+    pose_from_translation_quat_wxyz,
+)
+
+__all__ = ["Trajectory", "read_trajectory", "poses_at_times", "parse_time_ns", "UNIT_QUAT_TOL"]
+
+#: How far a quaternion's norm may be from 1 before the row is rejected (files print 6–9 digits).
+UNIT_QUAT_TOL = 1e-3
+
+_NS_PER_S = Decimal(1_000_000_000)
+
+
+@dataclass
+class Trajectory:
+    """A pose trajectory read from a file.
+
+    Attributes:
+        t_ns: (M,) int64 nanoseconds, strictly increasing.
+        T_world_body: (M, 4, 4) float64 body-to-world poses.
+        format: detected format name ("tum", "euroc", "vins", "advio").
+        path: the file it came from.
+    """
+
+    t_ns: np.ndarray
+    T_world_body: np.ndarray
+    format: str
+    path: Path
+
+    def __len__(self) -> int:
+        return int(self.t_ns.shape[0])
+
+
+def parse_time_ns(text: str, unit: str, path, line: int) -> int:
+    """Parse a timestamp string in ``unit`` ("s" or "ns") to integer nanoseconds, exactly."""
+    try:
+        value = Decimal(text.strip())
+    except InvalidOperation:
+        raise InputError(path, f"timestamp {text.strip()!r} is not a number", line=line) from None
+    if not value.is_finite():
+        raise InputError(path, f"timestamp {text.strip()!r} is not finite", line=line)
+    if unit == "s":
+        value = value * _NS_PER_S
+    return int(value.to_integral_value())
+
+
+def _detect(path: Path, lines: list[tuple[int, str]]) -> str:
+    header = [text for _, text in lines if text.startswith("#")]
+    data = [text for _, text in lines if not text.startswith("#")]
+    if not data:
+        raise InputError(path, "no trajectory rows (the file is empty or only comments)")
+    first = data[0]
+    if "," not in first:
+        return "tum"
+    if any("timestamp" in h.lower() for h in header):
+        return "euroc"
+    t0 = first.split(",")[0].strip()
+    try:
+        seconds_like = abs(float(t0)) < 1e13  # ns since 1970 are ~1e18; seconds ~1e9
+    except ValueError:
+        raise InputError(path, f"first column {t0!r} is not a timestamp", line=lines[len(header)][0]) from None
+    return "advio" if seconds_like else "vins"
+
+
+def read_trajectory(path: str | os.PathLike) -> Trajectory:
+    """Read a trajectory file, detecting TUM / EuRoC / VINS-Mono / ADVIO from its content."""
+    path = Path(path)
+    try:
+        raw = path.read_text(encoding="utf-8", errors="strict")
+    except FileNotFoundError:
+        raise InputError(path, "no such trajectory file") from None
+    except UnicodeDecodeError:
+        raise InputError(path, "not a text trajectory file") from None
+    lines = [(k + 1, text.strip()) for k, text in enumerate(raw.splitlines()) if text.strip()]
+    fmt = _detect(path, lines)
+    rows_t: list[int] = []
+    rows_v: list[list[float]] = []
+    for number, text in lines:
+        if text.startswith("#"):
+            continue
+        if fmt == "tum":
+            parts = text.split()
+            if len(parts) != 8:
+                raise InputError(path, f"TUM trajectory rows need 8 values 't tx ty tz qx qy qz qw', "
+                                       f"got {len(parts)}", line=number)
+        else:
+            parts = [p.strip() for p in text.split(",")]
+            if fmt == "vins" and parts and parts[-1] == "":
+                parts = parts[:-1]  # VINS-Mono writes a trailing comma
+            expected = {"euroc": (8, 17), "vins": (8, 11), "advio": (8, 8)}[fmt]
+            if not (expected[0] <= len(parts) <= expected[1]):
+                names = {"euroc": "EuRoC CSV rows need 't_ns, px, py, pz, qw, qx, qy, qz[, ...]'",
+                         "vins": "VINS-Mono rows need 't_ns,px,py,pz,qw,qx,qy,qz[,vx,vy,vz],'",
+                         "advio": "ADVIO pose rows need 't, px, py, pz, qw, qx, qy, qz'"}[fmt]
+                raise InputError(path, f"{names}, got {len(parts)} values", line=number)
+        rows_t.append(parse_time_ns(parts[0], "s" if fmt in ("tum", "advio") else "ns", path, number))
+        try:
+            values = [float(p) for p in parts[1:8]]
+        except ValueError:
+            raise InputError(path, "pose values are not numbers", line=number) from None
+        rows_v.append(values)
+    numbers = [n for n, text in lines if not text.startswith("#")]
+    t_ns = np.array(rows_t, dtype=np.int64)
+    v = np.array(rows_v, dtype=np.float64)
+    bad = np.flatnonzero(~np.isfinite(v).all(axis=1))
+    if bad.size:
+        raise InputError(path, "non-finite (NaN or inf) pose values", line=numbers[bad[0]])
+    steps = np.flatnonzero(np.diff(t_ns) <= 0)
+    if steps.size:
+        k = steps[0] + 1
+        what = "duplicate" if t_ns[k] == t_ns[k - 1] else "decreasing"
+        raise InputError(path, f"{what} timestamp (times must be strictly increasing)", line=numbers[k])
+    t_xyz = v[:, 0:3]
+    q = v[:, 3:7]
+    q_wxyz = np.concatenate([q[:, 3:4], q[:, 0:3]], axis=1) if fmt == "tum" else q
+    unit = check_unit_quaternions(q_wxyz, tol=UNIT_QUAT_TOL)
+    if not unit.all():
+        k = int(np.flatnonzero(~unit)[0])
+        raise InputError(path, f"quaternion norm {np.linalg.norm(q_wxyz[k]):.6f} is not 1", line=numbers[k])
+    return Trajectory(t_ns, pose_from_translation_quat_wxyz(t_xyz, q_wxyz), fmt, path)
+
+
+def poses_at_times(traj: Trajectory, t_ns: np.ndarray, T_body_cam: np.ndarray | None = None
+                   ) -> tuple[np.ndarray, np.ndarray]:
+    """Camera poses at image times from a body trajectory.
+
+    ``T_world_cam(t) = T_world_body(t) · T_body_cam``, with ``T_world_body`` slerp-interpolated.
+
+    Args:
+        traj: the trajectory.
+        t_ns: (N,) int64 image timestamps.
+        T_body_cam: (4, 4) camera-to-body extrinsic (identity if None: the trajectory already
+            tracks the camera).
+    Returns:
+        (N, 4, 4) float64 T_world_cam and (N,) bool valid (inside the trajectory's time range).
+    """
+    T_wb, valid = interpolate_poses(traj.t_ns, traj.T_world_body, np.asarray(t_ns, dtype=np.int64))
+    if T_body_cam is not None:
+        T_wb = compose_poses_np(T_wb, np.asarray(T_body_cam, dtype=np.float64)[None])
+    return T_wb, valid

@@ -1,0 +1,161 @@
+"""Reading ROS1 bags without a ROS install (rosbags' AnyReader), for the EuRoC and OpenLORIS adapters.
+
+Message times are taken from each message's ``header.stamp`` (the sensor time), not from the
+bag's receive time. Images are not held in memory: :class:`BagFrames` streams them again in
+each process that decodes frames, matching the requested header stamps in order.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from depthbench.core.errors import InputError
+
+__all__ = ["read_bag_topics", "BagFrames", "image_from_msg", "stamp_ns"]
+
+
+def _reader(path: Path):
+    from rosbags.highlevel import AnyReader
+    from rosbags.typesys import Stores, get_typestore
+
+    try:
+        return AnyReader([Path(path)], default_typestore=get_typestore(Stores.ROS1_NOETIC))
+    except Exception as exc:  # rosbags raises its own types for unreadable bags
+        raise InputError(path, f"cannot read ROS1 bag ({exc})") from None
+
+
+def stamp_ns(header) -> int:
+    """``header.stamp`` as integer nanoseconds."""
+    return int(header.stamp.sec) * 1_000_000_000 + int(header.stamp.nanosec)
+
+
+def image_from_msg(msg, path) -> np.ndarray:
+    """A sensor_msgs/Image as a numpy array: mono8 (H, W) uint8, rgb8/bgr8 (H, W, 3) RGB uint8,
+    mono16 / 16UC1 (H, W) uint16."""
+    enc = msg.encoding.lower()
+    h, w = int(msg.height), int(msg.width)
+    data = np.asarray(msg.data, dtype=np.uint8)
+    if enc in ("mono8", "8uc1"):
+        return data.reshape(h, int(msg.step))[:, :w].copy()
+    if enc in ("rgb8", "bgr8", "8uc3"):
+        img = data.reshape(h, int(msg.step))[:, : 3 * w].reshape(h, w, 3)
+        return img[..., ::-1].copy() if enc == "bgr8" else img.copy()
+    if enc in ("mono16", "16uc1"):
+        dtype = np.dtype(">u2" if msg.is_bigendian else "<u2")
+        return data.view(dtype).reshape(h, int(msg.step) // 2)[:, :w].astype(np.uint16)
+    raise InputError(path, f"unsupported image encoding {msg.encoding!r}")
+
+
+def _parse(msg, msgtype: str) -> dict:
+    if msgtype == "sensor_msgs/msg/Image":
+        return {"t_ns": stamp_ns(msg.header), "height": int(msg.height), "width": int(msg.width),
+                "encoding": msg.encoding}
+    if msgtype == "sensor_msgs/msg/Imu":
+        g, a = msg.angular_velocity, msg.linear_acceleration
+        return {"t_ns": stamp_ns(msg.header), "gyro": (g.x, g.y, g.z), "accel": (a.x, a.y, a.z)}
+    if msgtype == "geometry_msgs/msg/TransformStamped":
+        return {"t_ns": stamp_ns(msg.header), **_transform(msg.transform), "frame": msg.header.frame_id,
+                "child": msg.child_frame_id}
+    if msgtype == "tf2_msgs/msg/TFMessage":
+        out = []
+        for tr in msg.transforms:
+            out.append({"t_ns": stamp_ns(tr.header), **_transform(tr.transform), "frame": tr.header.frame_id,
+                        "child": tr.child_frame_id})
+        return {"transforms": out, "t_ns": out[0]["t_ns"] if out else 0}
+    if msgtype == "nav_msgs/msg/Odometry":
+        p, q = msg.pose.pose.position, msg.pose.pose.orientation
+        return {"t_ns": stamp_ns(msg.header), "t": (p.x, p.y, p.z), "q_wxyz": (q.w, q.x, q.y, q.z)}
+    if msgtype == "geometry_msgs/msg/PointStamped":
+        return {"t_ns": stamp_ns(msg.header), "t": (msg.point.x, msg.point.y, msg.point.z)}
+    raise InputError(None, f"unsupported message type {msgtype}")
+
+
+def _transform(tr) -> dict:
+    t, q = tr.translation, tr.rotation
+    return {"t": (t.x, t.y, t.z), "q_wxyz": (q.w, q.x, q.y, q.z)}
+
+
+def read_bag_topics(path: Path, topics: list[str], *, required: list[str] = ()) -> dict[str, list[dict]]:
+    """Parse the messages of ``topics`` (images: stamps and sizes only) in header-stamp order.
+
+    Raises InputError if the bag cannot be read, is truncated, or lacks a ``required`` topic.
+    """
+    path = Path(path)
+    if not path.exists():
+        raise InputError(path, "no such bag")
+    out: dict[str, list[dict]] = {t: [] for t in topics}
+    reader = _reader(path)
+    try:
+        with reader:
+            present = {c.topic for c in reader.connections}
+            missing = [t for t in required if t not in present]
+            if missing:
+                raise InputError(path, f"bag has no topic {', '.join(missing)}; topics: {', '.join(sorted(present))}")
+            conns = [c for c in reader.connections if c.topic in out]
+            for conn, _, raw in reader.messages(connections=conns):
+                msg = reader.deserialize(raw, conn.msgtype)
+                out[conn.topic].append(_parse(msg, conn.msgtype))
+    except InputError:
+        raise
+    except Exception as exc:
+        raise InputError(path, f"cannot read ROS1 bag ({type(exc).__name__}: {exc})") from None
+    for msgs in out.values():
+        msgs.sort(key=lambda m: m["t_ns"])
+    return out
+
+
+class BagFrames:
+    """A picklable frame loader for one image topic of a bag: ``loader(k)`` -> (image, None).
+
+    Requests must come in increasing ``k`` within a process (the conversion driver guarantees
+    it); each process streams the bag once.
+    """
+
+    def __init__(self, path: Path, topic: str, t_ns: np.ndarray, *, depth_topic: str | None = None,
+                 depth_scale: float = 0.001):
+        self.path, self.topic, self.t_ns = Path(path), topic, np.asarray(t_ns)
+        self.depth_topic, self.depth_scale = depth_topic, depth_scale
+        self._iter = None
+        self._pending: dict[str, dict[int, np.ndarray]] = {}
+
+    def __getstate__(self):
+        state = dict(self.__dict__)
+        state["_iter"] = None
+        state["_pending"] = {}
+        return state
+
+    def _stream(self):
+        reader = _reader(self.path)
+        topics = {self.topic} | ({self.depth_topic} if self.depth_topic else set())
+        with reader:
+            conns = [c for c in reader.connections if c.topic in topics]
+            for conn, _, raw in reader.messages(connections=conns):
+                msg = reader.deserialize(raw, conn.msgtype)
+                yield conn.topic, stamp_ns(msg.header), image_from_msg(msg, self.path)
+
+    def _get(self, topic: str, t: int) -> np.ndarray:
+        pending = self._pending.setdefault(topic, {})
+        if self._iter is None:
+            self._iter = self._stream()
+        while t not in pending:
+            try:
+                top, stamp, image = next(self._iter)
+            except StopIteration:
+                raise InputError(self.path, f"truncated bag: no {topic} message at {t} ns") from None
+            except Exception as exc:
+                raise InputError(self.path, f"truncated or corrupt bag ({type(exc).__name__}: {exc})") from None
+            self._pending.setdefault(top, {})[stamp] = image
+            for other in self._pending.values():  # forget frames already passed
+                for old in [s for s in other if s < t - 10_000_000_000]:
+                    del other[old]
+        return pending.pop(t)
+
+    def __call__(self, k: int):
+        t = int(self.t_ns[k])
+        image = self._get(self.topic, t)
+        depth = None
+        if self.depth_topic is not None:
+            depth = self._get(self.depth_topic, t).astype(np.float32) * self.depth_scale
+        return image, depth

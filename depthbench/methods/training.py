@@ -1,0 +1,285 @@
+"""The one small training loop every method shares.
+
+A method supplies a :class:`TrainTask` (its modules, its parameter groups and a
+``training_step(batch) -> {"loss": total, term: value, ...}``); :func:`fit` does the rest:
+seeded data order, Adam + StepLR, a progress bar showing the loss terms, training curves in the
+run directory, a checkpoint after every epoch, ``resume`` to continue an interrupted run to the
+same result, and DistributedDataParallel when started by ``torchrun`` (gloo on CPU, nccl on GPU).
+
+Determinism: the data order of epoch ``e`` depends only on ``(seed, e)``; worker processes are
+seeded from it; the RNG states are checkpointed. On CPU a resumed run reproduces the
+uninterrupted one exactly.
+"""
+
+from __future__ import annotations
+
+import os
+import random
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Protocol
+
+import numpy as np
+import torch
+from torch import nn
+from torch.utils.data import DataLoader, Dataset, DistributedSampler, Sampler
+
+from depthbench.core.errors import InputError
+from depthbench.core.io import atomic_path
+
+__all__ = ["LoopConfig", "TrainTask", "fit", "seed_everything", "DistContext", "dist_context", "CHECKPOINT_NAME"]
+
+CHECKPOINT_NAME = "checkpoint.pt"
+
+
+@dataclass(frozen=True)
+class LoopConfig:
+    """Settings of the shared loop (part of every method's config under ``loop``).
+
+    Attributes:
+        epochs: passes over the training set.
+        batch_size: frames per step (per process under DDP).
+        lr: Adam learning rate.
+        lr_step_epochs: StepLR period in epochs (0 = constant).
+        lr_gamma: StepLR factor.
+        max_steps_per_epoch: cap on steps per epoch (0 = the whole set), for quick presets.
+        num_workers: DataLoader worker processes.
+        log_every: steps between logged curve rows.
+        seed: seeds the data order, initialisation and augmentation.
+        grad_clip: max gradient norm (0 = none).
+    """
+
+    epochs: int = 1
+    batch_size: int = 8
+    lr: float = 1e-4
+    lr_step_epochs: int = 0
+    lr_gamma: float = 0.1
+    max_steps_per_epoch: int = 0
+    num_workers: int = 0
+    log_every: int = 10
+    seed: int = 0
+    grad_clip: float = 0.0
+
+    def __post_init__(self):
+        for name in ("epochs", "batch_size", "log_every"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
+        if self.lr <= 0:
+            raise ValueError(f"lr must be > 0, got {self.lr}")
+
+
+class TrainTask(Protocol):
+    """What a method gives the loop."""
+
+    def modules(self) -> dict[str, nn.Module]:
+        """Named modules whose state is checkpointed (trainable or not).
+
+        Return the very dict the task reads its modules from in ``training_step``: under DDP the
+        loop replaces the trainable entries in place by their ``DistributedDataParallel``
+        wrappers, so gradients are synchronised without the task knowing.
+        """
+
+    def param_groups(self) -> list[dict]:
+        """Adam parameter groups (``{"params": [...], "lr": ...}``); may change with the epoch."""
+
+    def training_step(self, batch: dict[str, torch.Tensor], step: int) -> dict[str, torch.Tensor]:
+        """Losses of one batch: ``"loss"`` (the total, differentiated) and any logged terms."""
+
+
+def seed_everything(seed: int) -> None:
+    """Seed Python, numpy and torch."""
+    random.seed(seed)
+    np.random.seed(seed % 2**32)
+    torch.manual_seed(seed)
+
+
+@dataclass
+class DistContext:
+    """Where this process stands under ``torchrun`` (world size 1 when not distributed)."""
+
+    rank: int = 0
+    world_size: int = 1
+    device: torch.device = torch.device("cpu")
+
+    @property
+    def is_main(self) -> bool:
+        return self.rank == 0
+
+    @property
+    def distributed(self) -> bool:
+        return self.world_size > 1
+
+
+def dist_context() -> DistContext:
+    """Initialise torch.distributed from the ``torchrun`` environment, once (gloo on CPU, nccl on GPU)."""
+    world = int(os.environ.get("WORLD_SIZE", "1"))
+    use_cuda = torch.cuda.is_available()
+    if world <= 1:
+        return DistContext(device=torch.device("cuda" if use_cuda else "cpu"))
+    import torch.distributed as dist
+
+    rank = int(os.environ["RANK"])
+    local = int(os.environ.get("LOCAL_RANK", "0"))
+    if not dist.is_initialized():
+        dist.init_process_group("nccl" if use_cuda else "gloo")
+    device = torch.device(f"cuda:{local}") if use_cuda else torch.device("cpu")
+    if use_cuda:
+        torch.cuda.set_device(device)
+    return DistContext(rank, world, device)
+
+
+class _EpochSampler(Sampler):
+    """A permutation of the dataset that depends only on (seed, epoch)."""
+
+    def __init__(self, n: int, seed: int):
+        self.n, self.seed, self.epoch = n, seed, 0
+
+    def set_epoch(self, epoch: int) -> None:
+        self.epoch = epoch
+
+    def __iter__(self):
+        g = torch.Generator().manual_seed(self.seed * 100_003 + self.epoch)
+        return iter(torch.randperm(self.n, generator=g).tolist())
+
+    def __len__(self) -> int:
+        return self.n
+
+
+def _worker_init(worker_id: int) -> None:
+    info = torch.utils.data.get_worker_info()
+    base = info.seed % 2**32 if info is not None else worker_id
+    np.random.seed(base)
+    random.seed(base)
+
+
+def _to(batch: dict, device: torch.device) -> dict:
+    return {k: (v.to(device, non_blocking=True) if torch.is_tensor(v) else v) for k, v in batch.items()}
+
+
+def fit(
+    task: TrainTask,
+    dataset: Dataset,
+    config: LoopConfig,
+    run_dir: str | os.PathLike,
+    *,
+    run_writer=None,
+    resume: bool = False,
+    progress: bool = True,
+    ctx: DistContext | None = None,
+    on_epoch_end: Callable[[int], None] | None = None,
+    wrap_ddp: bool = True,
+) -> dict[str, Any]:
+    """Train ``task`` on ``dataset``; returns ``{"epochs": E, "steps": S, "last": {term: value}}``.
+
+    Args:
+        task: the method's :class:`TrainTask`.
+        dataset: yields dicts of tensors (see ``depthbench.datasets.loader``).
+        config: loop settings.
+        run_dir: where ``checkpoint.pt`` is written after each epoch.
+        run_writer: a ``depthbench.core.runs.RunWriter`` receiving curve rows (rank 0 only).
+        resume: continue from ``run_dir/checkpoint.pt`` (missing checkpoint: an error).
+        ctx: the distributed context (default: from the environment).
+        on_epoch_end: called with the finished epoch index (e.g. to validate).
+    """
+    from tqdm import tqdm
+
+    ctx = ctx or dist_context()
+    run_dir = Path(run_dir)
+    ckpt_path = run_dir / CHECKPOINT_NAME
+    if len(dataset) == 0:
+        raise InputError(None, "the training set is empty (no frame has its neighbours and poses)")
+    nets = task.modules()
+    for m in nets.values():
+        m.to(ctx.device)
+    modules = dict(nets)  # the unwrapped modules, for checkpoints
+    if ctx.distributed and wrap_ddp:
+        for k, m in modules.items():
+            if any(p.requires_grad for p in m.parameters()):
+                nets[k] = nn.parallel.DistributedDataParallel(
+                    m, device_ids=[ctx.device] if ctx.device.type == "cuda" else None)
+    optimizer = torch.optim.Adam(task.param_groups(), lr=config.lr)
+    scheduler = (torch.optim.lr_scheduler.StepLR(optimizer, config.lr_step_epochs, config.lr_gamma)
+                 if config.lr_step_epochs > 0 else None)
+
+    if ctx.distributed:
+        sampler: Sampler = DistributedSampler(dataset, num_replicas=ctx.world_size, rank=ctx.rank,
+                                              shuffle=True, seed=config.seed, drop_last=True)
+    else:
+        sampler = _EpochSampler(len(dataset), config.seed)
+    loader = DataLoader(dataset, batch_size=config.batch_size, sampler=sampler,
+                        drop_last=len(dataset) >= config.batch_size,
+                        num_workers=config.num_workers, worker_init_fn=_worker_init,
+                        persistent_workers=False, pin_memory=ctx.device.type == "cuda")
+
+    start_epoch, step = 0, 0
+    if resume:
+        if not ckpt_path.exists():
+            raise InputError(ckpt_path, "no checkpoint to resume from")
+        state = torch.load(ckpt_path, map_location=ctx.device, weights_only=False)
+        for k, m in modules.items():
+            m.load_state_dict(state["modules"][k])
+        optimizer.load_state_dict(state["optimizer"])
+        if scheduler is not None and state.get("scheduler") is not None:
+            scheduler.load_state_dict(state["scheduler"])
+        if hasattr(task, "load_extra_state"):
+            task.load_extra_state(state.get("task", {}))
+        start_epoch, step = state["epoch"] + 1, state["step"]
+        if run_writer is not None:
+            run_writer.truncate_curves(step)  # drop rows logged after the checkpoint
+        torch.set_rng_state(state["rng_torch"])
+        np.random.set_state(state["rng_numpy"])
+        random.setstate(state["rng_python"])
+
+    last: dict[str, float] = {}
+    steps_per_epoch = len(loader) if config.max_steps_per_epoch <= 0 else min(len(loader), config.max_steps_per_epoch)
+    for epoch in range(start_epoch, config.epochs):
+        sampler.set_epoch(epoch)
+        for m in modules.values():
+            m.train(any(p.requires_grad for p in m.parameters()))
+        if hasattr(task, "on_epoch_start"):
+            task.on_epoch_start(epoch)
+        bar = tqdm(total=steps_per_epoch, desc=f"epoch {epoch + 1}/{config.epochs}", unit="step",
+                   disable=not (progress and ctx.is_main), leave=False)
+        for k, batch in enumerate(loader):
+            if k >= steps_per_epoch:
+                break
+            losses = task.training_step(_to(batch, ctx.device), step)
+            loss = losses["loss"]
+            if not torch.isfinite(loss):
+                raise FloatingPointError(f"non-finite loss at step {step}: {float(loss)}")
+            optimizer.zero_grad(set_to_none=True)
+            loss.backward()
+            if config.grad_clip > 0:
+                torch.nn.utils.clip_grad_norm_([p for g in optimizer.param_groups for p in g["params"]],
+                                               config.grad_clip)
+            optimizer.step()
+            last = {name: float(v.detach()) if torch.is_tensor(v) else float(v) for name, v in losses.items()}
+            if ctx.is_main and run_writer is not None and step % config.log_every == 0:
+                run_writer.append_curve(step, epoch=epoch, lr=optimizer.param_groups[0]["lr"],
+                                        **{("total" if n == "loss" else n): v for n, v in last.items()})
+            bar.set_postfix({n: f"{v:.4f}" for n, v in last.items()}, refresh=False)
+            bar.update()
+            step += 1
+        bar.close()
+        if scheduler is not None:
+            scheduler.step()
+        if ctx.is_main:
+            state = {
+                "modules": {k: m.state_dict() for k, m in modules.items()},
+                "optimizer": optimizer.state_dict(),
+                "scheduler": scheduler.state_dict() if scheduler is not None else None,
+                "task": task.extra_state() if hasattr(task, "extra_state") else {},
+                "epoch": epoch,
+                "step": step,
+                "rng_torch": torch.get_rng_state(),
+                "rng_numpy": np.random.get_state(),
+                "rng_python": random.getstate(),
+            }
+            with atomic_path(ckpt_path) as tmp:
+                torch.save(state, tmp)
+            if run_writer is not None:
+                run_writer.flush_curves()
+        if on_epoch_end is not None:
+            on_epoch_end(epoch)
+    return {"epochs": config.epochs, "steps": step, "last": last}

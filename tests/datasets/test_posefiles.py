@@ -1,0 +1,92 @@
+"""Trajectory import: format detection, exact times, quaternion orders, and one error per bad input."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from depthbench.core.errors import InputError
+from depthbench.datasets.posefiles import poses_at_times, read_trajectory
+
+# A 90 degree yaw about z: w = cos(45°), z = sin(45°).
+C = np.sqrt(0.5)
+R_YAW90 = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
+
+
+def write(tmp_path, name, text):
+    path = tmp_path / name
+    path.write_text(text)
+    return path
+
+
+def check_two_poses(traj, t0_ns):
+    np.testing.assert_array_equal(traj.t_ns, [t0_ns, t0_ns + 100_000_000])
+    np.testing.assert_allclose(traj.T_world_body[0], np.eye(4), atol=1e-12)
+    np.testing.assert_allclose(traj.T_world_body[1, :3, :3], R_YAW90, atol=1e-6)
+    np.testing.assert_allclose(traj.T_world_body[1, :3, 3], [1.0, 2.0, 3.0])
+
+
+def test_tum(tmp_path):
+    path = write(tmp_path, "traj.txt", "# timestamp tx ty tz qx qy qz qw\n"
+                 f"1403636579.763555584 0 0 0 0 0 0 1\n1403636579.863555584 1 2 3 0 0 {C:.9f} {C:.9f}\n")
+    traj = read_trajectory(path)
+    assert traj.format == "tum"
+    check_two_poses(traj, 1403636579763555584)
+
+
+def test_euroc_csv(tmp_path):
+    header = ("#timestamp, p_RS_R_x [m], p_RS_R_y [m], p_RS_R_z [m], q_RS_w [], q_RS_x [], q_RS_y [], q_RS_z [], "
+              "v_RS_R_x [m s^-1], v_RS_R_y [m s^-1], v_RS_R_z [m s^-1], b_w_RS_S_x [rad s^-1], b_w_RS_S_y [rad s^-1], "
+              "b_w_RS_S_z [rad s^-1], b_a_RS_S_x [m s^-2], b_a_RS_S_y [m s^-2], b_a_RS_S_z [m s^-2]\n")
+    rows = ("1403636579763555584, 0, 0, 0, 1, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0\n"
+            f"1403636579863555584, 1, 2, 3, {C:.9f}, 0, 0, {C:.9f}, 0, 0, 0, 0, 0, 0, 0, 0, 0\n")
+    traj = read_trajectory(write(tmp_path, "data.csv", header + rows))
+    assert traj.format == "euroc"
+    check_two_poses(traj, 1403636579763555584)
+
+
+def test_vins_trailing_comma(tmp_path):
+    text = ("1403636579763555584,0,0,0,1,0,0,0,0,0,0,\n"
+            f"1403636579863555584,1,2,3,{C:.9f},0,0,{C:.9f},0.1,0,0,\n")
+    traj = read_trajectory(write(tmp_path, "vins_result_no_loop.csv", text))
+    assert traj.format == "vins"
+    check_two_poses(traj, 1403636579763555584)
+
+
+def test_advio_seconds_wxyz(tmp_path):
+    text = f"0.5,0,0,0,1,0,0,0\n0.6,1,2,3,{C:.9f},0,0,{C:.9f}\n"
+    traj = read_trajectory(write(tmp_path, "pose.csv", text))
+    assert traj.format == "advio"
+    check_two_poses(traj, 500_000_000)
+
+
+def test_poses_at_times_applies_extrinsic_and_reports_outside(tmp_path):
+    path = write(tmp_path, "t.txt", "0.0 0 0 0 0 0 0 1\n1.0 2 0 0 0 0 0 1\n")
+    T_body_cam = np.eye(4)
+    T_body_cam[:3, 3] = [0.0, 0.5, 0.0]
+    T, valid = poses_at_times(read_trajectory(path), np.array([250_000_000, 1_000_000_000, 1_000_000_001]),
+                              T_body_cam)
+    np.testing.assert_array_equal(valid, [True, True, False])
+    np.testing.assert_allclose(T[0, :3, 3], [0.5, 0.5, 0.0])
+    np.testing.assert_allclose(T[1, :3, 3], [2.0, 0.5, 0.0])
+
+
+@pytest.mark.parametrize("name,text,message", [
+    ("missing", None, "no such trajectory file"),
+    ("empty.txt", "# only a comment\n", "no trajectory rows"),
+    ("cols.txt", "0.0 0 0 0 0 0 1\n", ":1: TUM trajectory rows need 8 values"),
+    ("dup.txt", "0.0 0 0 0 0 0 0 1\n0.0 0 0 0 0 0 0 1\n", ":2: duplicate timestamp"),
+    ("dec.txt", "# c\n1.0 0 0 0 0 0 0 1\n0.5 0 0 0 0 0 0 1\n", ":3: decreasing timestamp"),
+    ("nan.txt", "0.0 0 0 0 0 0 0 1\n1.0 nan 0 0 0 0 0 1\n", ":2: non-finite (NaN or inf) pose values"),
+    ("norm.txt", "0.0 0 0 0 0 0 0 1\n1.0 0 0 0 0 0 0 2\n", ":2: quaternion norm 2.000000 is not 1"),
+    ("word.txt", "0.0 0 0 0 0 0 0 1\nabc 0 0 0 0 0 0 1\n", ":2: timestamp 'abc' is not a number"),
+    ("vins.csv", "1403636579763555584,0,0,0,1,0,0,\n", ":1: VINS-Mono rows need"),
+    ("euroc.csv", "#timestamp [ns],x\n1403636579763555584,0,0\n", ":2: EuRoC CSV rows need"),
+])
+def test_bad_input(tmp_path, name, text, message):
+    path = tmp_path / name
+    if text is not None:
+        path.write_text(text)
+    with pytest.raises(InputError) as info:
+        read_trajectory(path)
+    assert str(info.value).startswith(str(path)) and message in str(info.value)

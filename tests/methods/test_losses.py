@@ -1,0 +1,154 @@
+"""Each loss on hand-made inputs."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+import torch
+
+from depthbench.methods.losses import (
+    AUTOMASK_TIE_BREAK,
+    disp_to_depth,
+    edge_aware_smoothness,
+    gradient_matching_loss,
+    min_reprojection_loss,
+    photometric_error,
+    scale_consistency_loss,
+    ssi_distillation_loss,
+    ssi_normalise,
+    ssi_trimmed_loss,
+)
+
+
+def rand(*shape, seed=0):
+    g = torch.Generator().manual_seed(seed)
+    return torch.rand(*shape, generator=g, dtype=torch.float64)
+
+
+def test_disp_to_depth_golden():
+    disp, depth = disp_to_depth(torch.tensor([0.0, 1.0, 0.5]), 0.1, 10.0)
+    torch.testing.assert_close(disp, torch.tensor([0.1, 10.0, 5.05]))
+    torch.testing.assert_close(depth, torch.tensor([10.0, 0.1, 1 / 5.05]))
+
+
+def test_photometric_error_zero_for_identical_and_l1_part():
+    x = rand(2, 3, 8, 10)
+    assert photometric_error(x, x).abs().max() < 1e-12
+    # a constant offset leaves SSIM's structure term but changes the means: L1 part is exactly 0.15 * 0.1
+    y = torch.full((1, 1, 6, 6), 0.5, dtype=torch.float64)
+    err = photometric_error(y + 0.1, y)
+    c1 = 0.01**2
+    ssim = (2 * 0.6 * 0.5 + c1) / (0.6**2 + 0.5**2 + c1)
+    torch.testing.assert_close(err, torch.full_like(y, 0.85 * (1 - ssim) / 2 + 0.15 * 0.1))
+
+
+def test_min_reprojection_picks_best_and_automasks():
+    target = rand(1, 1, 6, 6, seed=1)
+    good = target.clone()
+    bad = rand(1, 1, 6, 6, seed=2)
+    valid = torch.ones(1, 1, 6, 6, dtype=torch.bool)
+    res = min_reprojection_loss(target, [bad, good], [valid, valid])
+    assert res.loss.item() < 1e-12 and (res.best == 1).all()
+    # an invalid warp never wins, even if its image would match
+    invalid = valid.clone()
+    invalid[..., :3] = False
+    res = min_reprojection_loss(target, [bad, good], [valid, invalid])
+    assert (res.best[..., :3] == 0).all() and res.loss.item() > 0
+    # auto-mask: a static source identical to the target masks every pixel (identity wins ties only
+    # when strictly better by the tie-break; here identity error 0 + 1e-5 > warp error 0 is false for good)
+    res = min_reprojection_loss(target, [bad], [valid], sources=[target.clone()])
+    assert not res.used.any() and res.loss.item() == 0.0
+    res = min_reprojection_loss(target, [good], [valid], sources=[bad])
+    assert res.used.all()
+    assert AUTOMASK_TIE_BREAK == 1e-5
+
+
+def test_ssi_invariance_to_scale_and_shift():
+    d = rand(2, 1, 16, 16, seed=3) + 0.1
+    t = d + 0.05 * rand(2, 1, 16, 16, seed=4)
+    base = ssi_trimmed_loss(d, t)
+    for a, b in ((3.0, 0.0), (0.5, 2.0), (7.0, -1.0)):
+        torch.testing.assert_close(ssi_trimmed_loss(a * d + b, t), base)
+        torch.testing.assert_close(ssi_trimmed_loss(d, a * t + b), base)
+        torch.testing.assert_close(gradient_matching_loss(a * d + b, t), gradient_matching_loss(d, t))
+    assert ssi_trimmed_loss(2 * t + 1, t).item() < 1e-12
+    assert gradient_matching_loss(2 * t + 1, t).item() < 1e-12
+
+
+def test_ssi_normalise_golden_and_trim():
+    d = torch.tensor([1.0, 2.0, 3.0, 4.0, 10.0]).reshape(1, 1, 1, 5)
+    mask = torch.ones_like(d, dtype=torch.bool)
+    # median 3, mean |d - 3| = (2 + 1 + 0 + 1 + 7) / 5 = 2.2
+    torch.testing.assert_close(ssi_normalise(d, mask), (d - 3) / 2.2)
+    pred = torch.zeros(1, 1, 1, 5)
+    target = torch.zeros(1, 1, 1, 5)
+    pred_n = torch.tensor([0.0, 0.1, 0.2, 0.3, 5.0]).reshape(1, 1, 1, 5)
+    # trimming 20 % of 5 residuals drops the largest (5.0): (0 + .1 + .2 + .3) / (2 * 5)
+    loss = ssi_trimmed_loss(pred_n, target, mask, normalised=True)
+    torch.testing.assert_close(loss, torch.tensor(0.6 / 10))
+    assert ssi_trimmed_loss(pred, target, mask, trim=0.0, normalised=True).item() == 0.0
+
+
+def test_ssi_masks_are_respected():
+    t = rand(1, 1, 8, 8, seed=5)
+    p = t.clone()
+    p[..., 0, 0] = 100.0
+    mask = torch.ones_like(t, dtype=torch.bool)
+    mask[..., 0, 0] = False
+    assert ssi_distillation_loss(p, t, mask).item() < 1e-12
+    assert ssi_distillation_loss(p, t).item() > 0.01
+
+
+def test_gradient_matching_golden():
+    # residual with one step of height 1 in x at scale 0 only (4 x 4, step between columns 0 and 1)
+    pred = torch.zeros(1, 1, 4, 4)
+    pred[..., :, 0] = 1.0
+    target = torch.zeros(1, 1, 4, 4)
+    loss = gradient_matching_loss(pred, target, normalised=True, scales=1)
+    torch.testing.assert_close(loss, torch.tensor(4 / 16))  # 4 rows x |1| / M = 16
+    # scale 1 samples columns 0, 2: still a step of 1 in each of its 2 rows -> + 2 / 16
+    loss2 = gradient_matching_loss(pred, target, normalised=True, scales=2)
+    torch.testing.assert_close(loss2, torch.tensor(6 / 16))
+
+
+def test_scale_consistency():
+    z = rand(1, 1, 5, 5, seed=6) + 1
+    valid = torch.ones_like(z, dtype=torch.bool)
+    assert scale_consistency_loss(z, z.clone(), valid).item() == 0.0
+    assert scale_consistency_loss(z, z.clone(), valid, mode="sc").item() == 0.0
+    torch.testing.assert_close(scale_consistency_loss(z, z + 0.5, valid), torch.tensor(0.5, dtype=z.dtype))
+    # sc form is scale invariant: 2z vs 3z -> 1/5 everywhere
+    torch.testing.assert_close(scale_consistency_loss(2 * z, 3 * z, valid, mode="sc"), torch.tensor(0.2, dtype=z.dtype))
+    valid[..., 0, :] = False
+    w = z.clone()
+    w[..., 0, :] += 10
+    assert scale_consistency_loss(z, w, valid).item() == 0.0
+
+
+def test_edge_aware_smoothness():
+    image = torch.zeros(1, 3, 4, 4)
+    flat = torch.ones(1, 1, 4, 4)
+    assert edge_aware_smoothness(flat, image).item() == 0.0
+    ramp = torch.arange(4.0).repeat(4, 1).reshape(1, 1, 4, 4) + 1  # mean 2.5, dx = 1/2.5 everywhere
+    torch.testing.assert_close(edge_aware_smoothness(ramp, image), torch.tensor(0.4))
+    edges = torch.zeros(1, 3, 4, 4)
+    edges[..., :, 1::2] = 1.0  # |dx I| = 1 between every column pair
+    torch.testing.assert_close(edge_aware_smoothness(ramp, edges), torch.tensor(0.4 * math.exp(-1)))
+
+
+def test_gradcheck_losses():
+    p = rand(1, 1, 6, 6, seed=7).requires_grad_()
+    t = rand(1, 1, 6, 6, seed=8)
+    torch.autograd.gradcheck(lambda x: gradient_matching_loss(x, t), (p,))
+    torch.autograd.gradcheck(lambda x: ssi_trimmed_loss(x, t, trim=0.0), (p,))
+    img = rand(1, 1, 6, 6, seed=9)
+    torch.autograd.gradcheck(lambda x: photometric_error(x, img).sum(), (p,))
+    torch.autograd.gradcheck(lambda x: edge_aware_smoothness(x + 1, img), (p,))
+
+
+@pytest.mark.parametrize("bad", ["nope"])
+def test_bad_mode(bad):
+    z = torch.ones(1, 1, 2, 2)
+    with pytest.raises(Exception, match="mode must be"):
+        scale_consistency_loss(z, z, z.bool(), mode=bad)
