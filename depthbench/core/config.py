@@ -87,13 +87,27 @@ def from_dict(cls: type[C], data: dict, *, where: str = "config") -> C:
         raise ConfigError(f"{where}: unknown key(s) {', '.join(unknown)}; known: {', '.join(fields)}")
     kwargs = {}
     for name, value in data.items():
-        kwargs[name] = _coerce(hints[name], value, f"{where}.{name}")
+        tp = hints[name]
+        if dataclasses.is_dataclass(tp) and isinstance(value, dict):
+            # a partial mapping overrides the field's own default, not the nested class's defaults
+            default = _field_default(fields[name])
+            if default is not None:
+                value = merge(to_dict(default), value)
+        kwargs[name] = _coerce(tp, value, f"{where}.{name}")
     try:
         return cls(**kwargs)
     except ConfigError:
         raise
     except (TypeError, ValueError) as exc:
         raise ConfigError(f"{where}: {exc}") from None
+
+
+def _field_default(f: dataclasses.Field) -> Any:
+    if f.default is not dataclasses.MISSING:
+        return f.default
+    if f.default_factory is not dataclasses.MISSING:
+        return f.default_factory()
+    return None
 
 
 def _coerce(tp: Any, value: Any, where: str) -> Any:

@@ -136,8 +136,9 @@ class NativeSequence:
         depth_renderer: optional ``f(T_world_cam (4,4), K (3,3), height, width) -> (H, W)``
             float32 GT depth for datasets whose GT comes from a point cloud (EuRoC); run in the
             main process.
-        sparse: optional ``f(frame_index, image, depth_m) -> {name: (uv, depth_m)}`` per stored
-            frame (after resizing), e.g. ScanNet's ``gt-sample-100``.
+        sparse: optional ``f(ref, image, depth_m) -> {name: (uv, depth_m)}`` per stored frame
+            (``ref`` from ``refs``; image and depth as stored, after resizing), e.g. ScanNet's
+            ``gt-sample-100``.
         splits: optional ``f(kept_t_ns) -> {name: indices}`` computed on the kept frames.
         attrs: extra root attributes.
         raw_params: the original calibration, stored as JSON.
@@ -329,7 +330,7 @@ def convert(adapter: Adapter, source: SourceSequence, out_root: Path, options: P
                 poses = {name: src.T_world_cam[i] for name, src in native.poses.items()}
                 if native.depth_renderer is not None and "gt" in poses:
                     depth = native.depth_renderer(poses["gt"], pipeline.K, pipeline.height, pipeline.width)
-                sparse = native.sparse(i, image, depth) if native.sparse is not None else None
+                sparse = native.sparse(native.refs[i], image, depth) if native.sparse is not None else None
                 writer.add_frame(int(native.t_ns[i]), image, depth_m=depth, poses=poses, sparse=sparse)
                 bar.update()
         finally:
@@ -352,9 +353,9 @@ def convert(adapter: Adapter, source: SourceSequence, out_root: Path, options: P
 
 def find_sequences(adapter: Adapter, src: Path, names: tuple[str, ...] | None) -> list[SourceSequence]:
     """``adapter.discover(src)`` filtered to ``names``; unknown names and empty results raise."""
-    if not Path(src).exists():
+    if src is not None and not Path(src).exists():
         raise InputError(src, f"no such folder (expected the {adapter.name} dataset here)")
-    found = adapter.discover(Path(src))
+    found = adapter.discover(None if src is None else Path(src))
     if names:
         known = {s.name: s for s in found}
         missing = [n for n in names if n not in known]

@@ -10,8 +10,10 @@ Each item is a dict of tensors (the keys and shapes are the contract every metho
                       (only if sparse_source is given)
     "index"           () int64 target frame index;  "sequence_id" () int64 position in ``paths``
 
-S = len(offsets) and position ``ref`` (where offsets == 0) is the target frame. Files are opened
-lazily, once per worker process (see :class:`~depthbench.datasets.format.Sequence`).
+S = len(offsets) and position ``ref`` (where offsets == 0) is the target frame. With ``size``,
+images are resized (area averaging), K follows (pixel-centre convention), depth is resized by
+nearest neighbour and sparse points are scaled before splatting. Files are opened lazily, once
+per worker process (see :class:`~depthbench.datasets.format.Sequence`).
 """
 
 from __future__ import annotations
@@ -19,11 +21,13 @@ from __future__ import annotations
 import os
 from collections.abc import Sequence as TypingSequence
 
+import cv2
 import numpy as np
 import torch
 from torch.utils.data import Dataset
 
 from depthbench.datasets.format import Sequence
+from depthbench.geometry.cameras import resize_intrinsics
 
 __all__ = ["SnippetDataset", "splat_sparse"]
 
@@ -58,6 +62,9 @@ class SnippetDataset(Dataset):
         pose_source: name of the pose source to return (None: no poses).
         sparse_source: name of a sparse source to splat into ``sparse_depth_m`` (None: none).
         with_depth: include the target's GT depth (evaluation only; never for training losses).
+        size: (height, width) to resize to, or None for the stored size.
+        candidates: per-file target frames (a list of index arrays, one per path) instead of
+            ``split``.
     """
 
     def __init__(
@@ -69,16 +76,19 @@ class SnippetDataset(Dataset):
         pose_source: str | None = None,
         sparse_source: str | None = None,
         with_depth: bool = False,
+        size: tuple[int, int] | None = None,
+        candidates: TypingSequence[np.ndarray] | None = None,
     ):
         self.sequences = [p if isinstance(p, Sequence) else Sequence(p) for p in paths]
+        self.size = None if size is None else (int(size[0]), int(size[1]))
         self.offsets = tuple(int(o) for o in offsets)
         self.pose_source = pose_source
         self.sparse_source = sparse_source
         self.with_depth = with_depth
         items = []
         for sid, seq in enumerate(self.sequences):
-            candidates = seq.split(split) if split is not None else None
-            centres = seq.snippet_centres(self.offsets, candidates)
+            cand = candidates[sid] if candidates is not None else (seq.split(split) if split is not None else None)
+            centres = seq.snippet_centres(self.offsets, cand)
             items.append(np.stack([np.full(len(centres), sid), centres], axis=1))
         self.items = np.concatenate(items, axis=0) if items else np.zeros((0, 2), np.int64)
 
@@ -90,18 +100,31 @@ class SnippetDataset(Dataset):
         seq = self.sequences[sid]
         snip = seq.snippet(i, self.offsets, pose_source=self.pose_source, sparse_source=self.sparse_source,
                            with_depth=self.with_depth)
-        images = torch.from_numpy(snip.images).permute(0, 3, 1, 2).float().div_(255.0)
+        images_np, K, depth = snip.images, snip.K, snip.depth_m
+        h, w = seq.height, seq.width
+        uv = snip.sparse_uv
+        if self.size is not None and self.size != (h, w):
+            nh, nw = self.size
+            interp = cv2.INTER_AREA if nh < h else cv2.INTER_LINEAR
+            images_np = np.stack([cv2.resize(im, (nw, nh), interpolation=interp).reshape(nh, nw, -1)
+                                  for im in images_np])
+            K = resize_intrinsics(K, (h, w), (nh, nw))
+            if depth is not None:
+                depth = cv2.resize(depth, (nw, nh), interpolation=cv2.INTER_NEAREST)
+            if uv is not None:
+                uv = (uv + 0.5) * np.array([nw / w, nh / h], np.float32) - 0.5
+            h, w = nh, nw
+        images = torch.from_numpy(np.ascontiguousarray(images_np)).permute(0, 3, 1, 2).float().div_(255.0)
         out = {
             "images": images,
-            "K": torch.from_numpy(snip.K).float(),
+            "K": torch.from_numpy(K).float(),
             "index": torch.tensor(i, dtype=torch.int64),
             "sequence_id": torch.tensor(sid, dtype=torch.int64),
         }
         if snip.T_world_cam is not None:
             out["T_world_cam"] = torch.from_numpy(snip.T_world_cam).float()
-        if snip.depth_m is not None:
-            out["depth_m"] = torch.from_numpy(snip.depth_m)[None]
-        if snip.sparse_uv is not None:
-            out["sparse_depth_m"] = torch.from_numpy(
-                splat_sparse(snip.sparse_uv, snip.sparse_depth_m, seq.height, seq.width))[None]
+        if depth is not None:
+            out["depth_m"] = torch.from_numpy(np.ascontiguousarray(depth))[None]
+        if uv is not None:
+            out["sparse_depth_m"] = torch.from_numpy(splat_sparse(uv, snip.sparse_depth_m, h, w))[None]
         return out

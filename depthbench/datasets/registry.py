@@ -19,4 +19,4 @@ DATASETS.declare("advio", "depthbench.datasets.advio:AdvioAdapter",
 DATASETS.declare("colmap", "depthbench.datasets.colmap:ColmapAdapter",
                  "a COLMAP sparse model plus its images: your own data", status="planned")
 DATASETS.declare("synthetic", "depthbench.datasets.synthetic:SyntheticAdapter",
-                 "depthbench's synthetic world rendered straight into the format", status="planned")
+                 "depthbench's synthetic world rendered straight into the format")

@@ -9,7 +9,7 @@ __all__ = ["METHODS"]
 METHODS: Registry = Registry("method")
 
 METHODS.declare("selftune", "depthbench.methods.selftune:SelfTune",
-                "SelfTune: relative-depth student fine-tuned to metric depth on VIO poses", status="planned")
+                "SelfTune: relative-depth student fine-tuned to metric depth on VIO poses")
 METHODS.declare("monodepth2", "depthbench.methods.monodepth2:Monodepth2",
                 "Monodepth2-style self-supervision from scratch with given (VIO) poses", status="planned")
 METHODS.declare("sparse-completion", "depthbench.methods.sparse_completion:SparseCompletion",
@@ -19,4 +19,4 @@ METHODS.declare("vi-depth-ga", "depthbench.methods.vi_depth_ga:ViDepthGlobalAlig
 METHODS.declare("teacher-median", "depthbench.methods.teacher_median:TeacherMedian",
                 "the pretrained relative-depth teacher with GT median scaling", status="planned")
 METHODS.declare("pretrain-teacher", "depthbench.methods.pretrain_teacher:PretrainTeacher",
-                "pretrain the relative inverse-depth teacher on synthetic worlds", status="planned")
+                "pretrain the relative inverse-depth teacher on synthetic worlds")

@@ -61,6 +61,16 @@ def test_bad_values_rejected(tmp_path):
         parse_overrides(["lr"])
 
 
+@dataclass(frozen=True)
+class Outer:
+    loss: Loss = field(default_factory=lambda: Loss(w_photo=5.0, mode="sc"))
+
+
+def test_partial_nested_mapping_keeps_the_fields_own_default():
+    cfg = load_config(Outer, overrides=["loss.w_c=0.2"])
+    assert cfg.loss == Loss(w_photo=5.0, w_c=0.2, mode="sc")
+
+
 def test_optional_and_int_to_float():
     cfg = from_dict(Cfg, {"teacher": None, "lr": 1, "loss": {"w_photo": 2}})
     assert cfg.teacher is None and cfg.lr == 1.0 and isinstance(cfg.lr, float) and cfg.loss.w_photo == 2.0

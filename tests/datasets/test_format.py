@@ -164,3 +164,15 @@ def test_written_file_validates_and_has_documented_attrs(small_sequence):
 
 def test_sequence_path():
     assert str(sequence_path("root", "euroc", "V1_01_easy")) == "root/euroc/V1_01_easy.h5"
+
+
+def test_snippet_dataset_resizes_images_k_depth_and_sparse(small_sequence):
+    ds = SnippetDataset([small_sequence], pose_source="gt", sparse_source="vio-sim", with_depth=True, size=(24, 32))
+    item = ds[1]  # target frame 2: sparse points (1, 2), (10, 20), (30, 5) at 48 x 64
+    assert item["images"].shape == (3, 3, 24, 32) and item["depth_m"].shape == (1, 24, 32)
+    K = item["K"].numpy()
+    np.testing.assert_allclose([K[0, 0], K[1, 1], K[0, 2], K[1, 2]], [25.0, 25.0, 15.5, 11.5])
+    sparse = item["sparse_depth_m"][0].numpy()
+    # (10, 20) -> ((10.5) / 2 - 0.5, (20.5) / 2 - 0.5) = (4.75, 9.75) -> pixel (5, 10)
+    assert sparse[10, 5] == pytest.approx(4.0) and np.count_nonzero(sparse) == 3
+    assert float(item["depth_m"][0, 0, 0]) == pytest.approx(2.2)

@@ -1,0 +1,135 @@
+"""Which sequences a method trains and tests on, and with which poses: shared by every method.
+
+A :class:`DataConfig` names a data root and a dataset; the train / test sequences come from the
+dataset's versioned split files (``depthbench/datasets/splits``) unless listed explicitly.
+Sequences listed for training but not converted under the root are skipped and reported (users
+often convert a subset); every test sequence must exist.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+from depthbench.core.errors import ConfigError, InputError
+from depthbench.datasets.format import Sequence, sequence_path
+from depthbench.datasets.splits import load_split
+
+__all__ = ["DataConfig", "ResolvedData", "resolve_data", "DEFAULT_SETTINGS", "VIO_SOURCE_PREFERENCE"]
+
+#: The split setting used when ``setting`` is empty.
+DEFAULT_SETTINGS = {"euroc": "paper", "openloris": "OL-Office", "scannet": "demo", "synthetic": "euroc-paper"}
+
+#: Pose sources tried, in order, when ``pose_source`` is "auto": the metric VIO a user imported or
+#: the simulated one; never ground truth unless asked for.
+VIO_SOURCE_PREFERENCE = ("vio-sim", "vins", "vio", "imported", "odom")
+
+
+@dataclass(frozen=True)
+class DataConfig:
+    """The data of a run.
+
+    Attributes:
+        root: data root holding ``<dataset>/<sequence>.h5``.
+        dataset: dataset name (the folder under ``root``).
+        setting: split setting (``""`` = the dataset's default, see :data:`DEFAULT_SETTINGS`).
+        train, test: explicit sequence names, overriding the split files.
+        pose_source: poses for self-supervision: "auto" (the dataset's VIO source), "gt", or a name.
+        sparse_source: sparse depth source for methods that use one ("auto" = "vio-sim" or
+            "gt-sample-100", whichever exists).
+        size: (height, width) the method works at (images resized on load), or () for the stored size.
+        eval_stride: evaluate every N-th test frame.
+        max_train_frames: cap on training snippets (0 = all), for quick presets.
+    """
+
+    root: str = "data"
+    dataset: str = "euroc"
+    setting: str = ""
+    train: tuple[str, ...] = ()
+    test: tuple[str, ...] = ()
+    pose_source: str = "auto"
+    sparse_source: str = "auto"
+    size: tuple[int, ...] = ()
+    eval_stride: int = 1
+    max_train_frames: int = 0
+
+    def __post_init__(self):
+        if self.size and (len(self.size) != 2 or min(self.size) <= 0):
+            raise ValueError(f"data.size must be [height, width], got {list(self.size)}")
+        if self.eval_stride < 1:
+            raise ValueError(f"data.eval_stride must be >= 1, got {self.eval_stride}")
+
+    @property
+    def resize(self) -> tuple[int, int] | None:
+        return (int(self.size[0]), int(self.size[1])) if self.size else None
+
+
+@dataclass
+class ResolvedData:
+    """Sequences found for a :class:`DataConfig`."""
+
+    setting: str
+    train: list[Path]
+    test: list[Path]
+    skipped: list[str]
+    pose_source: str
+    sparse_source: str | None
+
+    def describe(self) -> str:
+        skipped = f"; not converted, skipped: {', '.join(self.skipped)}" if self.skipped else ""
+        return (f"train {', '.join(p.stem for p in self.train)}; test {', '.join(p.stem for p in self.test)}; "
+                f"poses {self.pose_source}{skipped}")
+
+
+def _pick(kind: str, requested: str, available: list[str], preference: tuple[str, ...], path: Path) -> str | None:
+    if requested != "auto":
+        if requested not in available:
+            raise InputError(path, f"has no {kind} source {requested!r}; available: {', '.join(available) or 'none'}")
+        return requested
+    for name in preference:
+        if name in available:
+            return name
+    return None
+
+
+def resolve_data(cfg: DataConfig, *, need_train: bool = True, need_poses: bool = True,
+                 sparse_preference: tuple[str, ...] = ("vio-sim", "gt-sample-100")) -> ResolvedData:
+    """Find the train / test files of ``cfg`` and choose its pose and sparse sources."""
+    setting = cfg.setting or DEFAULT_SETTINGS.get(cfg.dataset, "")
+    if cfg.train or cfg.test:
+        split = {"train": list(cfg.train), "test": list(cfg.test)}
+    elif setting:
+        split = load_split(cfg.dataset, setting)
+    else:
+        raise ConfigError(f"no split for dataset {cfg.dataset!r}: give data.setting or data.train / data.test")
+    root = Path(cfg.root)
+    train, skipped = [], []
+    for name in split["train"]:
+        p = sequence_path(root, cfg.dataset, name)
+        (train if p.exists() else skipped).append(p if p.exists() else name)
+    test = []
+    for name in split["test"]:
+        p = sequence_path(root, cfg.dataset, name)
+        if not p.exists():
+            raise InputError(p, f"test sequence {name} of {cfg.dataset}/{setting} is not converted "
+                                f"(run 'depthbench prepare {cfg.dataset}')")
+        test.append(p)
+    if not test:
+        raise ConfigError(f"{cfg.dataset}/{setting}: no test sequence")
+    if need_train and not train:
+        raise InputError(root / cfg.dataset, f"no training sequence of {cfg.dataset}/{setting} is converted "
+                                             f"(expected {', '.join(split['train'])})")
+    probe = Sequence(train[0] if train else test[0])
+    pose = "gt"
+    if need_poses:
+        pose = _pick("pose", cfg.pose_source, probe.pose_sources, VIO_SOURCE_PREFERENCE, probe.path)
+        if pose is None:
+            raise InputError(probe.path, "no VIO pose source (import one with 'prepare --poses FILE:vins', "
+                                         "or use data.pose_source=gt)")
+        for p in train:
+            if pose not in Sequence(p).pose_sources:
+                raise InputError(p, f"has no pose source {pose!r}")
+    sparse = None
+    if probe.sparse_sources:
+        sparse = _pick("sparse", cfg.sparse_source, probe.sparse_sources, sparse_preference, probe.path)
+    return ResolvedData(setting, train, test, [str(s) for s in skipped], pose, sparse)

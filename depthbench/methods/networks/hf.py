@@ -1,0 +1,94 @@
+"""A thin adapter for depth models of Hugging Face ``transformers`` (optional ``hf`` extra).
+
+:class:`HFDepthTeacher` loads any ``AutoModelForDepthEstimation`` model (DPT, e.g. the MiDaS
+v3 DPT-hybrid, or Depth Anything) from a local directory and gives it the depthbench
+interface: (B, 3, H, W) RGB in [0, 1] in, (B, 1, H, W) out at the input resolution. The image is
+normalised with the mean/std of the directory's image-processor config (0.5/0.5 when it has
+none) and resized to the nearest multiple of the model's required size (its processor's
+``ensure_multiple_of``, else the ViT patch size) before the model and the prediction is resized
+back bilinearly. Relative models (DPT, Depth Anything) output relative inverse depth; metric
+variants (``depth_estimation_type == "metric"`` in their config) output depth in metres —
+:attr:`HFDepthTeacher.output_kind` says which.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+import torch
+import torch.nn.functional as F
+
+from depthbench.core.errors import DepthbenchError, InputError
+from depthbench.methods.networks.base import DepthNetwork
+
+__all__ = ["HFDepthTeacher"]
+
+
+def _import_transformers():
+    try:
+        import transformers
+    except ImportError:
+        raise DepthbenchError(
+            "HFDepthTeacher needs the optional 'transformers' package: pip install depthbench[hf]"
+        ) from None
+    return transformers
+
+
+def _config_value(config, *names, default=None):
+    for holder in (config, getattr(config, "backbone_config", None)):
+        for name in names:
+            value = getattr(holder, name, None) if holder is not None else None
+            if value is not None:
+                return value
+    return default
+
+
+class HFDepthTeacher(DepthNetwork):
+    """A transformers depth-estimation model behind the depthbench interface.
+
+    Args:
+        path: local directory holding ``config.json`` and the weights (``from_pretrained``).
+    Attributes:
+        model: the transformers model, in eval mode.
+        output_kind: ``"relative_inverse_depth"`` or ``"metric_depth_m"``.
+    Raises:
+        DepthbenchError: ``transformers`` is not installed.
+        InputError: ``path`` is not a directory with a model config.
+    """
+
+    network_name = "hf"
+    multiple_of = 32
+
+    def __init__(self, path: str | os.PathLike):
+        transformers = _import_transformers()
+        path = Path(path)
+        if not (path / "config.json").is_file():
+            raise InputError(path, "expected a transformers model directory with a config.json")
+        mean, std = (0.5, 0.5, 0.5), (0.5, 0.5, 0.5)
+        processor_file = path / "preprocessor_config.json"
+        processor = json.loads(processor_file.read_text()) if processor_file.is_file() else {}
+        mean = tuple(processor.get("image_mean", mean))
+        std = tuple(processor.get("image_std", std))
+        super().__init__(mean, std)
+        self.config = {"path": str(path)}
+        self.model = transformers.AutoModelForDepthEstimation.from_pretrained(str(path)).eval()
+        cfg = self.model.config
+        multiple = processor.get("ensure_multiple_of") or _config_value(cfg, "patch_size", default=1)
+        self._multiple = int(multiple)
+        metric = getattr(cfg, "depth_estimation_type", "relative") == "metric"
+        self.output_kind = "metric_depth_m" if metric else "relative_inverse_depth"
+
+    def predict(self, x: torch.Tensor) -> torch.Tensor:
+        """(B, 3, H, W) normalised → (B, 1, H, W) model output (see :attr:`output_kind`), ≥ 0."""
+        h, w = x.shape[-2:]
+        m = self._multiple or 1
+        th, tw = max(m, round(h / m) * m), max(m, round(w / m) * m)
+        if (th, tw) != (h, w):
+            x = F.interpolate(x, size=(th, tw), mode="bilinear", align_corners=False)
+        out = self.model(pixel_values=x).predicted_depth
+        if out.dim() == 3:
+            out = out.unsqueeze(1)
+        out = F.interpolate(out, size=(h, w), mode="bilinear", align_corners=False)
+        return out.clamp_min(0)

@@ -1,0 +1,170 @@
+"""Pieces of self-supervision on given poses, shared by SelfTune and the baselines.
+
+- :class:`MetricHead`: relative inverse depth -> normalised inverse depth d̃ (frozen min-max
+  statistics or per image) -> learnable global affine -> ρ (monodepth2's ``disp_to_depth``).
+- :func:`relative_poses`: T_src_tgt for every source frame of a snippet from T_world_cam.
+- :func:`photometric_terms`: warps, minimum reprojection with auto-masking.
+- :func:`consistency_term`: SelfTune's L_c averaged over the source frames.
+- pretrained network resolution (``release:NAME`` checkpoints, paths, the cache).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import torch
+import torch.nn.functional as F
+from torch import Tensor, nn
+
+from depthbench.core.errors import InputError
+from depthbench.geometry.transforms import inverse_warp, invert_pose, warp_depth
+from depthbench.methods.losses import ReprojectionResult, disp_to_depth, min_reprojection_loss, scale_consistency_loss
+
+__all__ = [
+    "MetricHead",
+    "relative_poses",
+    "photometric_terms",
+    "consistency_term",
+    "resize_images",
+    "resolve_checkpoint",
+    "load_network",
+    "RELEASE_DIR",
+]
+
+#: Where the committed release checkpoints live (``release:<name>`` resolves to ``<name>.pt`` here).
+RELEASE_DIR = Path(__file__).resolve().parent / "pretrained"
+
+
+def resolve_checkpoint(spec: str) -> Path | None:
+    """``""`` -> None (random init); ``release:NAME`` -> the committed or cached checkpoint; else a path."""
+    if not spec:
+        return None
+    if spec.startswith("release:"):
+        from depthbench.methods.pretrain_teacher import default_cache_dir
+
+        name = spec.split(":", 1)[1]
+        for candidate in (RELEASE_DIR / f"{name}.pt", default_cache_dir() / "pretrained" / f"{name}.pt"):
+            if candidate.exists():
+                return candidate
+        raise InputError(RELEASE_DIR / f"{name}.pt", f"no {name} checkpoint (committed or cached); "
+                                                     "regenerate it with 'make teacher'")
+    path = Path(spec)
+    if not path.exists():
+        raise InputError(path, "no such checkpoint")
+    return path
+
+
+def load_network(name: str, checkpoint: str, args: dict | None = None) -> nn.Module:
+    """Build network ``name`` and load ``checkpoint`` (see :func:`resolve_checkpoint`)."""
+    from depthbench.methods.networks import build_network, load_pretrained
+
+    path = resolve_checkpoint(checkpoint)
+    if path is None:
+        return build_network(name, **(args or {}))
+    return load_pretrained(name, path)
+
+
+def resize_images(x: Tensor, size: tuple[int, int]) -> Tensor:
+    """(B, C, H, W) -> (B, C, h, w) bilinear with antialiasing (no-op at the same size)."""
+    if tuple(x.shape[-2:]) == tuple(size):
+        return x
+    return F.interpolate(x, size=tuple(size), mode="bilinear", align_corners=False, antialias=True)
+
+
+class MetricHead(nn.Module):
+    """Relative inverse depth -> metric depth through fixed normalisation and a learnable affine.
+
+    ``d̃ = (s - lo) / (hi - lo)`` with ``lo, hi`` either frozen statistics (robust quantiles of
+    the pretrained network's output over the training split, set once by :meth:`set_statistics`)
+    or, with ``per_image``, each image's own min and max (the paper's literal normalisation,
+    which removes all scale). Then ``σ = clamp(a · d̃ + b, 0, 1)`` with learnable ``a, b``
+    (initially 1 and 0) and ``disp, depth = disp_to_depth(σ, min_depth_m, max_depth_m)``.
+
+    Args:
+        min_depth_m, max_depth_m: the range of ρ.
+        per_image: per-image min-max instead of frozen statistics.
+        learn_affine: make ``a, b`` trainable (else fixed at 1, 0).
+    """
+
+    def __init__(self, min_depth_m: float, max_depth_m: float, *, per_image: bool = False, learn_affine: bool = True):
+        super().__init__()
+        self.min_depth_m, self.max_depth_m, self.per_image = float(min_depth_m), float(max_depth_m), per_image
+        self.a = nn.Parameter(torch.ones(()), requires_grad=learn_affine)
+        self.b = nn.Parameter(torch.zeros(()), requires_grad=learn_affine)
+        self.register_buffer("stat_lo", torch.zeros(()))
+        self.register_buffer("stat_hi", torch.ones(()))
+
+    def set_statistics(self, lo: float, hi: float) -> None:
+        """Freeze the normalisation statistics (hi > lo)."""
+        if not hi > lo:
+            raise ValueError(f"normalisation statistics need hi > lo, got {lo}, {hi}")
+        self.stat_lo.fill_(lo)
+        self.stat_hi.fill_(hi)
+
+    def normalise(self, s: Tensor) -> Tensor:
+        """(B, 1, H, W) relative inverse depth -> d̃ (B, 1, H, W)."""
+        if self.per_image:
+            lo = s.amin(dim=(1, 2, 3), keepdim=True)
+            hi = s.amax(dim=(1, 2, 3), keepdim=True)
+            span = torch.where(hi > lo, hi - lo, torch.ones_like(hi))
+            return (s - lo) / span
+        return (s - self.stat_lo) / (self.stat_hi - self.stat_lo)
+
+    def forward(self, s: Tensor) -> tuple[Tensor, Tensor, Tensor]:
+        """(B, 1, H, W) relative inverse depth -> (d̃, disp 1/m, depth_m), each (B, 1, H, W)."""
+        d = self.normalise(s)
+        sigma = (self.a * d + self.b).clamp(0.0, 1.0)
+        disp, depth = disp_to_depth(sigma, self.min_depth_m, self.max_depth_m)
+        return d, disp, depth
+
+
+def relative_poses(T_world_cam: Tensor, ref: int) -> list[Tensor]:
+    """T_src_tgt = inv(T_world_src) @ T_world_tgt for each non-reference frame of a snippet.
+
+    Args:
+        T_world_cam: (B, S, 4, 4) float poses of the snippet's frames.
+        ref: index of the target frame.
+    Returns:
+        S - 1 tensors (B, 4, 4), in snippet order without the target.
+    """
+    tgt = T_world_cam[:, ref]
+    return [invert_pose(T_world_cam[:, j]) @ tgt for j in range(T_world_cam.shape[1]) if j != ref]
+
+
+def photometric_terms(images: Tensor, ref: int, depth_t: Tensor, T_src_tgt: list[Tensor], K: Tensor, *,
+                      automask: bool = True, alpha: float = 0.85) -> ReprojectionResult:
+    """Minimum reprojection error of the target over its source frames (monodepth2's L_photo).
+
+    Args:
+        images: (B, S, C, H, W) float in [0, 1].
+        ref: target index in S.
+        depth_t: (B, 1, H, W) predicted target depth, metres.
+        T_src_tgt: S - 1 (B, 4, 4) poses from :func:`relative_poses`.
+        K: (B, 3, 3) intrinsics for H x W.
+    """
+    target = images[:, ref]
+    sources = [images[:, j] for j in range(images.shape[1]) if j != ref]
+    warped, valid = [], []
+    for src, T in zip(sources, T_src_tgt):
+        w, v, _ = inverse_warp(src, depth_t, T, K)
+        warped.append(w)
+        valid.append(v)
+    return min_reprojection_loss(target, warped, valid, sources if automask else None, alpha=alpha)
+
+
+def consistency_term(depth_t: Tensor, depth_sources: list[Tensor], T_src_tgt: list[Tensor], K: Tensor,
+                     mask: Tensor, *, mode: str = "l1") -> Tensor:
+    """SelfTune's L_c: |d_{t→t'} − d̂_{t'}| over matched, in-bounds, not auto-masked pixels,
+    averaged over the source frames.
+
+    Args:
+        depth_t: (B, 1, H, W) target depth, metres.
+        depth_sources: S - 1 source depths (B, 1, H, W), metres.
+        T_src_tgt: matching poses.
+        mask: (B, 1, H, W) bool, pixels allowed (e.g. the auto-mask).
+    """
+    terms = []
+    for depth_s, T in zip(depth_sources, T_src_tgt):
+        dw = warp_depth(depth_s, depth_t, T, K)
+        terms.append(scale_consistency_loss(dw.z_src, dw.depth_src_sampled, dw.valid & mask, mode=mode))
+    return torch.stack(terms).mean()

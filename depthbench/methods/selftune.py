@@ -1,0 +1,335 @@
+"""SelfTune: a pretrained relative-depth student fine-tuned to metric depth on metric VIO poses.
+
+Losses (``depthbench.methods.losses``; weights in :class:`LossConfig`):
+
+    L = ω_photo L_photo + ω_d L_d + ω_sm L_smooth + ω_c L_c
+
+- L_photo: monodepth2's minimum reprojection over t−1, t+1 with auto-masking (SSIM + L1,
+  α = 0.85) through ρ(d̃_t) and the poses of ``data.pose_source`` (the dataset's VIO source by
+  default; never GT depth).
+- L_d: distillation from the frozen teacher, trimmed SSI + ½ gradient matching between η(d̃) and
+  η(D̃) (``teacher.space: depth`` compares depths instead, the paper's LeReS experiment).
+- L_c: scale consistency |d_{t→t'} − d̂_{t'}| over matched, in-bounds, not auto-masked pixels,
+  averaged over the source frames (``loss.c_mode: sc`` for SC-SfMLearner's normalised form).
+- L_smooth: edge-aware, on mean-normalised disparity.
+
+Normalisation (the one change from the paper, which min-max normalises each image and so removes
+all scale): d̃ uses *frozen* statistics — robust quantiles of the pretrained student's output over
+the training split, computed once — followed by a global scale and shift ``a, b`` that are fitted
+first by L_photo alone with the network frozen (``norm.warmup_steps``) and then refined with it.
+``--ablation norm-per-image`` restores the paper's literal per-image version.
+
+The student sees low-resolution input (``student.size``), the teacher high-resolution input
+(``teacher.size``); the student's output is upsampled to the working size (``data.size``).
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch import nn
+
+from depthbench.core.config import to_dict
+from depthbench.core.errors import ConfigError
+from depthbench.methods.data import DataConfig, resolve_data
+from depthbench.methods.losses import edge_aware_smoothness, ssi_distillation_loss
+from depthbench.methods.selfsup import (
+    MetricHead,
+    consistency_term,
+    load_network,
+    photometric_terms,
+    relative_poses,
+    resize_images,
+)
+from depthbench.methods.training import LoopConfig
+
+__all__ = ["SelfTune", "SelfTuneConfig", "NetConfig", "NormConfig", "LossConfig", "ABLATIONS"]
+
+
+@dataclass(frozen=True)
+class NetConfig:
+    """A network and where its weights come from.
+
+    Attributes:
+        network: registry name (``tiny``, ``teacher_large``, ``midas_small`` ...).
+        checkpoint: ``release:<name>`` (committed / cached), a file path, or ``""`` (random init).
+        size: (height, width) of the network's input (multiples of 32).
+        space: what the network outputs: ``inverse`` depth (MiDaS-like) or ``depth`` (LeReS-like).
+    """
+
+    network: str = "tiny"
+    checkpoint: str = ""
+    size: tuple[int, int] = (128, 192)
+    space: str = "inverse"
+
+    def __post_init__(self):
+        if self.space not in ("inverse", "depth"):
+            raise ValueError(f"space must be 'inverse' or 'depth', got {self.space!r}")
+
+
+@dataclass(frozen=True)
+class NormConfig:
+    """How the student's relative inverse depth becomes d̃.
+
+    Attributes:
+        mode: ``frozen`` (robust statistics of the pretrained student, computed once) or
+            ``per-image`` (the paper's literal min-max per image).
+        low_q, high_q: the quantiles taken as min and max for ``frozen``.
+        stat_frames: training frames used to compute them.
+        learn_affine: learn a global scale and shift of d̃.
+        warmup_steps: steps fitting only the affine (network frozen) by L_photo.
+        affine_lr: learning rate of the affine parameters.
+    """
+
+    mode: str = "frozen"
+    low_q: float = 0.02
+    high_q: float = 0.98
+    stat_frames: int = 64
+    learn_affine: bool = True
+    warmup_steps: int = 50
+    affine_lr: float = 1e-2
+
+    def __post_init__(self):
+        if self.mode not in ("frozen", "per-image"):
+            raise ValueError(f"norm.mode must be 'frozen' or 'per-image', got {self.mode!r}")
+
+
+@dataclass(frozen=True)
+class LossConfig:
+    """Loss weights and switches (the paper's values by default)."""
+
+    w_photo: float = 1.0
+    w_d: float = 0.001
+    w_sm: float = 0.01
+    w_c: float = 0.01
+    c_mode: str = "l1"
+    automask: bool = True
+    alpha: float = 0.85
+    ssi_trim: float = 0.2
+    w_reg: float = 0.5
+
+
+@dataclass(frozen=True)
+class SelfTuneConfig:
+    """Everything a SelfTune run does (see the module docstring)."""
+
+    ablation: str = "full"
+    data: DataConfig = field(default_factory=lambda: DataConfig(size=(128, 192)))
+    student: NetConfig = field(default_factory=lambda: NetConfig(network="tiny", checkpoint="release:student",
+                                                                 size=(64, 96)))
+    teacher: NetConfig = field(default_factory=lambda: NetConfig(network="teacher_large",
+                                                                 checkpoint="release:teacher", size=(128, 192)))
+    min_depth_m: float = 0.1
+    max_depth_m: float = 10.0
+    norm: NormConfig = field(default_factory=NormConfig)
+    loss: LossConfig = field(default_factory=LossConfig)
+    loop: LoopConfig = field(default_factory=lambda: LoopConfig(epochs=15, batch_size=8, lr=1e-4))
+    scalings: tuple[str, ...] = ("none", "median")
+
+
+#: The ablations of Table II and more, as config overrides.
+ABLATIONS: dict[str, list[str]] = {
+    "full": [],
+    "no-lc": ["loss.w_c=0"],
+    "photo-only": ["loss.w_c=0", "loss.w_d=0"],
+    "scratch": ["student.checkpoint="],
+    "norm-per-image": ["norm.mode=per-image"],
+    "no-automask": ["loss.automask=false"],
+    "gt-poses": ["data.pose_source=gt"],
+    "teacher=depth": ["teacher.checkpoint=release:teacher-depth", "teacher.space=depth"],
+    "sc-consistency": ["loss.c_mode=sc"],
+}
+
+
+class _SelfTuneTask:
+    """The training step of SelfTune (see the module docstring)."""
+
+    def __init__(self, cfg: SelfTuneConfig, student: nn.Module, head: MetricHead, teacher: nn.Module | None,
+                 ref: int):
+        self.cfg, self.ref = cfg, ref
+        self.nets = {"student": student, "head": head}
+        self.teacher = teacher
+
+    def modules(self):
+        return self.nets
+
+    def param_groups(self):
+        groups = [{"params": list(self.nets["student"].parameters()), "lr": self.cfg.loop.lr}]
+        affine = [p for p in self.nets["head"].parameters() if p.requires_grad]
+        if affine:
+            groups.append({"params": affine, "lr": self.cfg.norm.affine_lr})
+        return groups
+
+    def student_inverse(self, images: torch.Tensor, size: tuple[int, int], *, grad: bool = True) -> torch.Tensor:
+        """(B, 3, H, W) -> the student's relative inverse depth upsampled to (B, 1, H, W)."""
+        with torch.set_grad_enabled(grad and torch.is_grad_enabled()):
+            s = self.nets["student"](resize_images(images, self.cfg.student.size))
+        return resize_images(s, size) if tuple(s.shape[-2:]) != size else s
+
+    def training_step(self, batch, step):
+        cfg, lw, ref = self.cfg, self.cfg.loss, self.ref
+        images = batch["images"]  # (B, S, 3, H, W)
+        B, S, _, H, W = images.shape
+        K = batch["K"]
+        T_src_tgt = relative_poses(batch["T_world_cam"], ref)
+        warm = step < cfg.norm.warmup_steps and cfg.norm.learn_affine
+        need_sources = lw.w_c > 0
+        frames = images.reshape(B * S, 3, H, W) if need_sources else images[:, ref]
+        s = self.student_inverse(frames, (H, W), grad=not warm)
+        d_tilde, disp, depth = self.nets["head"](s)
+        if need_sources:
+            d_tilde, disp, depth = (x.reshape(B, S, 1, H, W) for x in (d_tilde, disp, depth))
+            depth_src = [depth[:, j] for j in range(S) if j != ref]
+            d_tilde, disp, depth = d_tilde[:, ref], disp[:, ref], depth[:, ref]
+        reproj = photometric_terms(images, ref, depth, T_src_tgt, K, automask=lw.automask, alpha=lw.alpha)
+        out = {"photo": reproj.loss}
+        total = lw.w_photo * reproj.loss
+        if warm:
+            out["loss"] = total
+            return out
+        if lw.w_sm > 0:
+            out["smooth"] = edge_aware_smoothness(disp, images[:, ref])
+            total = total + lw.w_sm * out["smooth"]
+        if lw.w_d > 0 and self.teacher is not None:
+            with torch.no_grad():
+                t_out = self.teacher(resize_images(images[:, ref], cfg.teacher.size))
+                t_out = resize_images(t_out, (H, W))
+            mine = d_tilde if cfg.teacher.space == "inverse" else depth
+            out["distill"] = ssi_distillation_loss(mine, t_out, t_out > 0, trim=lw.ssi_trim, w_reg=lw.w_reg)
+            total = total + lw.w_d * out["distill"]
+        if lw.w_c > 0:
+            out["consistency"] = consistency_term(depth, depth_src, T_src_tgt, K, reproj.automask, mode=lw.c_mode)
+            total = total + lw.w_c * out["consistency"]
+        out["loss"] = total
+        with torch.no_grad():
+            out["scale_a"] = self.nets["head"].a.detach().clone()
+            out["shift_b"] = self.nets["head"].b.detach().clone()
+        return out
+
+
+@torch.no_grad()
+def student_statistics(student: nn.Module, cfg: SelfTuneConfig, train_paths, pose_source) -> tuple[float, float]:
+    """Robust min and max (``norm.low_q``, ``norm.high_q`` quantiles) of the student's output over
+    ``norm.stat_frames`` training frames spread over the training sequences."""
+    from depthbench.datasets.loader import SnippetDataset
+
+    ds = SnippetDataset(train_paths, offsets=(0,), size=cfg.data.resize)
+    idx = np.linspace(0, len(ds) - 1, min(cfg.norm.stat_frames, len(ds))).round().astype(int)
+    student.eval()
+    values = []
+    for k in idx:
+        img = ds[int(k)]["images"]
+        values.append(student(resize_images(img, cfg.student.size)).flatten())
+    v = torch.cat(values).double()
+    lo, hi = torch.quantile(v, cfg.norm.low_q).item(), torch.quantile(v, cfg.norm.high_q).item()
+    if not hi > lo:
+        hi = lo + 1.0  # a constant (untrained) network: any span serves
+    return lo, hi
+
+
+class SelfTune:
+    """The SelfTune method plug-in."""
+
+    name = "selftune"
+    config_class = SelfTuneConfig
+    ablations = ABLATIONS
+    trains = True
+
+    @staticmethod
+    def default_run_id(config: SelfTuneConfig) -> str:
+        from depthbench.core.runs import run_id_for
+
+        return run_id_for("selftune", config.data.dataset, ablation=config.ablation,
+                          setting=config.data.setting or None, seed=config.loop.seed)
+
+    def build(self, cfg: SelfTuneConfig):
+        """Student, metric head and (frozen) teacher, untrained statistics."""
+        student = load_network(cfg.student.network, cfg.student.checkpoint)
+        if cfg.student.space != "inverse":
+            raise ConfigError("the SelfTune student must predict inverse depth (student.space=inverse)")
+        head = MetricHead(cfg.min_depth_m, cfg.max_depth_m, per_image=cfg.norm.mode == "per-image",
+                          learn_affine=cfg.norm.learn_affine)
+        teacher = None
+        if cfg.loss.w_d > 0:
+            teacher = load_network(cfg.teacher.network, cfg.teacher.checkpoint).eval()
+            for p in teacher.parameters():
+                p.requires_grad_(False)
+        return student, head, teacher
+
+    def run(self, cfg: SelfTuneConfig, run_dir: Path, *, resume: bool = False, progress: bool = True) -> dict:
+        from depthbench.core.runs import RunWriter
+        from depthbench.datasets.loader import SnippetDataset
+        from depthbench.methods.evaluation import evaluate_and_record
+        from depthbench.methods.training import fit, seed_everything
+
+        run_dir = Path(run_dir)
+        data = resolve_data(cfg.data)
+        seed_everything(cfg.loop.seed)
+        student, head, teacher = self.build(cfg)
+        if cfg.norm.mode == "frozen":
+            head.set_statistics(*student_statistics(student, cfg, data.train, data.pose_source))
+        offsets = (-1, 0, 1)
+        train = SnippetDataset(data.train, offsets=offsets, pose_source=data.pose_source, size=cfg.data.resize)
+        if cfg.data.max_train_frames and len(train) > cfg.data.max_train_frames:
+            keep = np.linspace(0, len(train) - 1, cfg.data.max_train_frames).round().astype(int)
+            train.items = train.items[keep]
+        writer = RunWriter(run_dir)
+        writer.write_config(to_dict(cfg) | {"method": self.name})
+        task = _SelfTuneTask(cfg, student, head, teacher, ref=offsets.index(0))
+        with writer:
+            fit(task, train, cfg.loop, run_dir, run_writer=writer, resume=resume, progress=progress)
+            student.eval()
+            head.eval()
+            predictor = self.predictor(student, head, cfg)
+            results = evaluate_and_record(predictor, data.test, dataset=cfg.data.dataset, writer=writer,
+                                          size=cfg.data.resize, scalings=tuple(cfg.scalings),
+                                          eval_stride=cfg.data.eval_stride)
+            writer.write_summary(
+                method=self.name, dataset=cfg.data.dataset, ablation=cfg.ablation, setting=data.setting or None,
+                seed=cfg.loop.seed,
+                extra={"losses": {"photo": cfg.loss.w_photo > 0, "d": cfg.loss.w_d > 0, "c": cfg.loss.w_c > 0},
+                       "from_scratch": not cfg.student.checkpoint, "teacher_space": cfg.teacher.space,
+                       "pose_source": data.pose_source, "data": data.describe(),
+                       "normalisation": {"mode": cfg.norm.mode, "stat_lo": float(head.stat_lo),
+                                         "stat_hi": float(head.stat_hi), "a": float(head.a.detach()),
+                                         "b": float(head.b.detach())}})
+        none = results.get("none") or next(iter(results.values()))
+        s = none.summary
+        headline = (f"abs_rel {s['metrics']['abs_rel']['mean']:.3f}, rmse {s['metrics']['rmse']['mean']:.3f} m "
+                    f"({none.scaling})")
+        if "median" in results:
+            headline += f"; median ratio {json.dumps(results['median'].summary['scale'].get('median'))}"
+        return {"headline": headline, "results": results}
+
+    @staticmethod
+    def predictor(student: nn.Module, head: MetricHead, cfg: SelfTuneConfig):
+        """The trained model as a predictor: (images, K, extras) -> (B, h, w) metric depth."""
+
+        @torch.no_grad()
+        def predict(images: torch.Tensor, K: torch.Tensor, extras: dict) -> torch.Tensor:
+            s = student(resize_images(images, cfg.student.size))
+            s = resize_images(s, tuple(images.shape[-2:]))
+            return head(s)[2][:, 0]
+
+        return predict
+
+    @classmethod
+    def load_predictor(cls, run_dir: Path):
+        """Rebuild a finished run's predictor from its config and checkpoint (``depthbench predict``)."""
+        from depthbench.core.config import from_dict, read_yaml
+        from depthbench.methods.training import CHECKPOINT_NAME
+
+        run_dir = Path(run_dir)
+        saved = read_yaml(run_dir / "config.yaml")
+        saved.pop("method", None)
+        cfg = from_dict(SelfTuneConfig, saved, where=str(run_dir / "config.yaml"))
+        state = torch.load(run_dir / CHECKPOINT_NAME, map_location="cpu", weights_only=False)
+        student = load_network(cfg.student.network, cfg.student.checkpoint)  # the same architecture
+        student.load_state_dict(state["modules"]["student"])
+        head = MetricHead(cfg.min_depth_m, cfg.max_depth_m, per_image=cfg.norm.mode == "per-image")
+        head.load_state_dict(state["modules"]["head"])
+        return cls.predictor(student.eval(), head.eval(), cfg), cfg

@@ -1,0 +1,97 @@
+"""SelfTune end to end with the tiny preset: run directory, finite metrics, resume, predict."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from depthbench.core.runs import read_run
+from depthbench.methods.base import build_config
+from depthbench.methods.selftune import SelfTune, _SelfTuneTask
+
+
+def tiny_config(root, ckpt, *overrides, ablation="full"):
+    return build_config(SelfTune, preset="tiny", ablation=ablation, overrides=[
+        "data.dataset=synthetic", f"data.root={root}", f"student.checkpoint={ckpt}",
+        f"teacher.checkpoint={ckpt}", *overrides])
+
+
+def test_tiny_run_writes_a_run_directory_with_finite_metrics(synthetic_root, tiny_checkpoint, tmp_path):
+    cfg = tiny_config(synthetic_root, tiny_checkpoint)
+    run_dir = tmp_path / "run"
+    SelfTune().run(cfg, run_dir, progress=False)
+    run = read_run(run_dir)
+    assert run.method == "selftune" and run.ablation == "full" and run.dataset == "synthetic"
+    for scaling in ("none", "median"):
+        ev = run.evaluation(scaling)
+        assert ev["n_frames"] == 8  # every frame of the tiny V2_01_easy
+        for metric in ("abs_rel", "rmse", "a1"):
+            assert math.isfinite(ev["metrics"][metric]["mean"])
+    # median scaling never scores worse than a wrong global scale allows: a1 in [0, 1]
+    assert 0.0 <= run.mean("a1", "median") <= 1.0
+    summary = json.loads((run_dir / "summary.json").read_text())
+    assert summary["losses"] == {"photo": True, "d": True, "c": True}
+    assert summary["pose_source"] == "vio-sim" and summary["from_scratch"] is False
+    curves = run.curves()
+    assert {"photo", "distill", "consistency", "total"} <= set(curves)
+    assert len(run.samples()) == 4 and (run_dir / "cloud" / "source.npz").exists()
+    assert (run_dir / "config.yaml").read_text().startswith("ablation: full")
+
+
+def test_ablation_switches_losses(synthetic_root, tiny_checkpoint, tmp_path):
+    cfg = tiny_config(synthetic_root, tiny_checkpoint, ablation="photo-only")
+    assert cfg.loss.w_c == 0 and cfg.loss.w_d == 0 and cfg.ablation == "photo-only"
+    SelfTune().run(cfg, tmp_path / "run", progress=False)
+    summary = json.loads((tmp_path / "run" / "summary.json").read_text())
+    assert summary["losses"] == {"photo": True, "d": False, "c": False}
+    assert "distill" not in read_run(tmp_path / "run").curves()
+
+
+def test_resume_after_interruption_gives_the_same_result(synthetic_root, tiny_checkpoint, tmp_path, monkeypatch):
+    cfg = tiny_config(synthetic_root, tiny_checkpoint)
+    SelfTune().run(cfg, tmp_path / "a", progress=False)
+    original = _SelfTuneTask.training_step
+    steps_per_epoch = 4  # 8 snippets, batch 2
+
+    def crash(self, batch, step):
+        if step == steps_per_epoch + 1:
+            raise KeyboardInterrupt("simulated interruption in epoch 2")
+        return original(self, batch, step)
+
+    monkeypatch.setattr(_SelfTuneTask, "training_step", crash)
+    with pytest.raises(KeyboardInterrupt):
+        SelfTune().run(cfg, tmp_path / "b", progress=False)
+    assert not (tmp_path / "b" / "summary.json").exists()
+    monkeypatch.setattr(_SelfTuneTask, "training_step", original)
+    SelfTune().run(cfg, tmp_path / "b", resume=True, progress=False)
+    a, b = read_run(tmp_path / "a"), read_run(tmp_path / "b")
+    for metric in ("abs_rel", "rmse", "a1"):
+        assert a.mean(metric, "none") == b.mean(metric, "none")
+    np.testing.assert_array_equal(a.curves()["total"], b.curves()["total"])
+
+
+def test_predict_writes_npy_that_eval_reads_back(synthetic_root, tiny_checkpoint, tmp_path, capsys):
+    from depthbench.cli.main import main
+    from depthbench.datasets.format import Sequence
+
+    cfg = tiny_config(synthetic_root, tiny_checkpoint)
+    run_dir = tmp_path / "run"
+    SelfTune().run(cfg, run_dir, progress=False)
+    data = synthetic_root / "synthetic" / "V2_01_easy.h5"
+    out = tmp_path / "pred"
+    assert main(["predict", "--run", str(run_dir), "--data", str(data), "--out", str(out),
+                 "--cloud", str(tmp_path / "cloud.ply")]) == 0
+    seq = Sequence(data)
+    files = sorted(out.glob("*.npy"))
+    assert [f.name for f in files] == [f"{i:06d}.npy" for i in range(seq.num_frames)]
+    assert np.load(files[0]).shape == (seq.height, seq.width)
+    assert (tmp_path / "cloud.ply").read_bytes().startswith(b"ply\n")
+    capsys.readouterr()
+    assert main(["eval", "--data", str(data), "--pred", str(out), "--json"]) == 0
+    scored = json.loads(capsys.readouterr().out)
+    # the run scored the same predictions (at its working size; here the stored size) under "none"
+    assert scored["n_frames"] == seq.num_frames
+    assert scored["abs_rel"] == pytest.approx(read_run(run_dir).mean("abs_rel", "none"), rel=1e-3)
