@@ -25,7 +25,7 @@ from typing import Any
 import cv2
 import numpy as np
 
-from depthbench.core.errors import InputError
+from depthbench.core.errors import InputError, ShapeError
 from depthbench.datasets.format import DEFAULT_COMPRESSION, ImuData, SequenceWriter, sequence_path
 from depthbench.datasets.posefiles import poses_at_times, read_trajectory
 from depthbench.geometry.cameras import PinholeCamera, resize_intrinsics
@@ -186,9 +186,12 @@ class Adapter:
 class ImagePipeline:
     """Undistort a raw camera's images to a pinhole view, then resize to the stored size.
 
-    The pinhole target has the raw image size and ``alpha = 0`` (every pixel sees the scene, no
-    black border); the resize uses area averaging for images and nearest neighbour for depth,
-    and K follows the resize with the pixel-centre convention.
+    The pinhole target has square pixels (fx = fy), k times the stored size (k the integer nearest
+    raw width / stored width), and
+    ``alpha = 0`` (every pixel sees the scene, no black border; the undistorted view is cropped
+    along one axis to the stored aspect ratio); the resize to the stored size uses area averaging
+    for images and nearest neighbour for depth, and K follows it (pixel-centre convention). An
+    undistorted raw camera is only resized.
 
     Args:
         camera: raw camera model (pinhole, radial-tangential or Kannala-Brandt).
@@ -197,14 +200,16 @@ class ImagePipeline:
 
     def __init__(self, camera: PinholeCamera, size: tuple[int, int] | None):
         self.raw = camera
+        self.height, self.width = size if size is not None else (camera.height, camera.width)
         if type(camera) is PinholeCamera:
             self.undistort = None
             pinhole = camera
         else:
-            pinhole = pinhole_target(camera, camera.width, camera.height, alpha=0.0)
+            # an integer multiple of the stored size near the raw width: the resize is isotropic
+            k = max(1, int(round(camera.width / self.width)))
+            pinhole = pinhole_target(camera, k * self.width, k * self.height, alpha=0.0, square_pixels=True)
             self.undistort = UndistortMap(camera, pinhole)
         self.pinhole = pinhole
-        self.height, self.width = size if size is not None else (camera.height, camera.width)
         self.K = resize_intrinsics(pinhole.K, (pinhole.height, pinhole.width), (self.height, self.width))
 
     def _resize(self, image: np.ndarray, interpolation: int) -> np.ndarray:
@@ -215,6 +220,9 @@ class ImagePipeline:
 
     def image(self, image: np.ndarray) -> np.ndarray:
         """(H_raw, W_raw[, C]) uint8 raw image -> (H, W[, C]) uint8 stored image."""
+        if image.shape[:2] != (self.raw.height, self.raw.width):
+            raise ShapeError(f"image of {image.shape[1]} x {image.shape[0]} pixels, expected the camera's "
+                             f"{self.raw.width} x {self.raw.height}")
         if self.undistort is not None:
             image = self.undistort.apply(image)
         shrink = self.height < image.shape[0] or self.width < image.shape[1]
@@ -364,6 +372,7 @@ def find_sequences(adapter: Adapter, src: Path, names: tuple[str, ...] | None) -
                                   f"{', '.join(known) or 'none'}")
         found = [known[n] for n in names]
     if not found:
-        raise InputError(src, f"no {adapter.name} sequence found; expected layout:\n{adapter.help_text}")
+        raise InputError(src, f"no {adapter.name} sequence found (run 'depthbench prepare {adapter.name}' "
+                              "without --src for the expected layout)")
     return found
 

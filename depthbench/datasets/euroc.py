@@ -47,9 +47,10 @@ VICON_T_BS = [0.33638, -0.01749, 0.94156, 0.06901, -0.02078, -0.99972, -0.01114,
               0.94150, -0.01582, -0.33665, -0.12395, 0.0, 0.0, 0.0, 1.0]
 
 #: Splatting parameters of the GT depth rendered from ``pointcloud0/data.ply``: the splat radius
-#: covers ``splat_scale`` x the cloud's median nearest-neighbour spacing, and pixels farther than
+#: is half of ``splat_scale`` x the cloud's median nearest-neighbour spacing as seen at the point's
+#: depth (at most ``max_radius_px``), and pixels farther than
 #: ``occlusion_ratio`` x the nearest depth within ``occlusion_window_px`` are cleared.
-SPLAT = {"splat_scale": 1.0, "max_radius_px": 4, "occlusion_ratio": 1.15, "occlusion_window_px": 3}
+SPLAT = {"splat_scale": 2.0, "max_radius_px": 12, "occlusion_ratio": 1.15, "occlusion_window_px": 3}
 
 TOPIC_CAM0 = "/cam0/image_raw"
 TOPIC_IMU = "/imu0"
@@ -231,6 +232,8 @@ class EurocAdapter(Adapter):
                 found.append(SourceSequence(path.name, path, "asl"))
             elif path.is_file() and path.suffix == ".bag":
                 found.append(SourceSequence(path.stem, path, "bag"))
+            elif path.is_dir() and path != src:
+                found += [SourceSequence(b.stem, b, "bag") for b in sorted(path.glob("*.bag"))]
         return found
 
     def open(self, source: SourceSequence, options: PrepareOptions) -> NativeSequence:

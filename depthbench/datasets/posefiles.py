@@ -33,7 +33,8 @@ from depthbench.geometry.rotations import (
     pose_from_translation_quat_wxyz,
 )
 
-__all__ = ["Trajectory", "read_trajectory", "poses_at_times", "parse_time_ns", "UNIT_QUAT_TOL"]
+__all__ = ["Trajectory", "read_trajectory", "poses_at_times", "parse_time_ns", "UNIT_QUAT_TOL",
+           "END_TOLERANCE_NS"]
 
 #: How far a quaternion's norm may be from 1 before the row is rejected (files print 6–9 digits).
 UNIT_QUAT_TOL = 1e-3
@@ -150,11 +151,18 @@ def read_trajectory(path: str | os.PathLike) -> Trajectory:
     return Trajectory(t_ns, pose_from_translation_quat_wxyz(t_xyz, q_wxyz), fmt, path)
 
 
-def poses_at_times(traj: Trajectory, t_ns: np.ndarray, T_body_cam: np.ndarray | None = None
-                   ) -> tuple[np.ndarray, np.ndarray]:
+#: Image times this close outside a trajectory's first / last sample take that sample's pose:
+#: VINS-Mono prints nanoseconds through a double (about 256 ns of rounding), so an exact range
+#: test would drop the end frames for nothing; 1 ms of motion is millimetres.
+END_TOLERANCE_NS = 1_000_000
+
+
+def poses_at_times(traj: Trajectory, t_ns: np.ndarray, T_body_cam: np.ndarray | None = None, *,
+                   end_tolerance_ns: int = END_TOLERANCE_NS) -> tuple[np.ndarray, np.ndarray]:
     """Camera poses at image times from a body trajectory.
 
-    ``T_world_cam(t) = T_world_body(t) · T_body_cam``, with ``T_world_body`` slerp-interpolated.
+    ``T_world_cam(t) = T_world_body(t) · T_body_cam``, with ``T_world_body`` slerp-interpolated;
+    times within ``end_tolerance_ns`` outside the trajectory take its end pose.
 
     Args:
         traj: the trajectory.
@@ -164,7 +172,11 @@ def poses_at_times(traj: Trajectory, t_ns: np.ndarray, T_body_cam: np.ndarray | 
     Returns:
         (N, 4, 4) float64 T_world_cam and (N,) bool valid (inside the trajectory's time range).
     """
-    T_wb, valid = interpolate_poses(traj.t_ns, traj.T_world_body, np.asarray(t_ns, dtype=np.int64))
+    t = np.asarray(t_ns, dtype=np.int64)
+    first, last = traj.t_ns[0], traj.t_ns[-1]
+    t = np.where((t < first) & (t >= first - end_tolerance_ns), first, t)
+    t = np.where((t > last) & (t <= last + end_tolerance_ns), last, t)
+    T_wb, valid = interpolate_poses(traj.t_ns, traj.T_world_body, t)
     if T_body_cam is not None:
         T_wb = compose_poses_np(T_wb, np.asarray(T_body_cam, dtype=np.float64)[None])
     return T_wb, valid

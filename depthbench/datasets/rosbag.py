@@ -7,6 +7,8 @@ each process that decodes frames, matching the requested header stamps in order.
 
 from __future__ import annotations
 
+import atexit
+import weakref
 from pathlib import Path
 
 import numpy as np
@@ -67,6 +69,13 @@ def _parse(msg, msgtype: str) -> dict:
     if msgtype == "nav_msgs/msg/Odometry":
         p, q = msg.pose.pose.position, msg.pose.pose.orientation
         return {"t_ns": stamp_ns(msg.header), "t": (p.x, p.y, p.z), "q_wxyz": (q.w, q.x, q.y, q.z)}
+    if msgtype == "sensor_msgs/msg/CameraInfo":
+        K = getattr(msg, "K", None)
+        D = getattr(msg, "D", None)
+        return {"t_ns": stamp_ns(msg.header), "width": int(msg.width), "height": int(msg.height),
+                "K": tuple(float(v) for v in (msg.k if K is None else K)),
+                "D": tuple(float(v) for v in (msg.d if D is None else D)),
+                "distortion_model": str(msg.distortion_model), "frame": msg.header.frame_id}
     if msgtype == "geometry_msgs/msg/PointStamped":
         return {"t_ns": stamp_ns(msg.header), "t": (msg.point.x, msg.point.y, msg.point.z)}
     raise InputError(None, f"unsupported message type {msgtype}")
@@ -110,13 +119,18 @@ class BagFrames:
     """A picklable frame loader for one image topic of a bag: ``loader(k)`` -> (image, None).
 
     Requests must come in increasing ``k`` within a process (the conversion driver guarantees
-    it); each process streams the bag once.
+    it); each process streams the bag once. With ``depth_topic`` the loader returns
+    ``(image, depth_m)``: the depth message stamped ``depth_t_ns[k]`` (default ``t_ns[k]``, for
+    depth stamped like its image) times ``depth_scale``.
     """
 
     def __init__(self, path: Path, topic: str, t_ns: np.ndarray, *, depth_topic: str | None = None,
-                 depth_scale: float = 0.001):
+                 depth_scale: float = 0.001, depth_t_ns: np.ndarray | None = None):
         self.path, self.topic, self.t_ns = Path(path), topic, np.asarray(t_ns)
         self.depth_topic, self.depth_scale = depth_topic, depth_scale
+        self.depth_t_ns = self.t_ns if depth_t_ns is None else np.asarray(depth_t_ns)
+        if self.depth_t_ns.shape != self.t_ns.shape:
+            raise ValueError(f"depth_t_ns: expected shape {self.t_ns.shape}, got {self.depth_t_ns.shape}")
         self._iter = None
         self._pending: dict[str, dict[int, np.ndarray]] = {}
 
@@ -139,6 +153,7 @@ class BagFrames:
         pending = self._pending.setdefault(topic, {})
         if self._iter is None:
             self._iter = self._stream()
+            _OPEN_LOADERS.add(self)
         while t not in pending:
             try:
                 top, stamp, image = next(self._iter)
@@ -157,5 +172,22 @@ class BagFrames:
         image = self._get(self.topic, t)
         depth = None
         if self.depth_topic is not None:
-            depth = self._get(self.depth_topic, t).astype(np.float32) * self.depth_scale
+            depth = self._get(self.depth_topic, int(self.depth_t_ns[k])).astype(np.float32) * self.depth_scale
         return image, depth
+
+    def close(self) -> None:
+        """Stop streaming the bag (the next request starts again from the beginning)."""
+        if self._iter is not None:
+            self._iter.close()
+        self._iter = None
+        self._pending = {}
+
+
+#: Loaders with an open stream, closed at exit while the interpreter can still run rosbags' cleanup.
+_OPEN_LOADERS: weakref.WeakSet = weakref.WeakSet()
+
+
+@atexit.register
+def _close_open_loaders() -> None:
+    for loader in list(_OPEN_LOADERS):
+        loader.close()

@@ -1,7 +1,8 @@
 """Dense depth from a point cloud: projection with a z-buffer and depth-dependent splats.
 
 Each point is drawn as a square of side ``2r + 1`` pixels centred on its projection, with
-``r = round(splat_scale · f · spacing_m / z)`` clipped to ``[0, max_radius_px]`` (``spacing_m`` is
+``r = ceil(splat_scale · f · spacing_m / (2 z))`` (half the point spacing as seen at depth z, so
+neighbouring squares touch) clipped to ``[0, max_radius_px]`` (``spacing_m`` is
 the cloud's typical point spacing, ``f`` the focal length), and every pixel keeps the smallest z
 that covers it. Near surfaces therefore cover the gaps between their points and far points do
 not show through them. A last pass removes pixels much farther than the nearest depth in their
@@ -26,7 +27,7 @@ def splat_depth(
     *,
     spacing_m: float,
     splat_scale: float = 1.0,
-    max_radius_px: int = 4,
+    max_radius_px: int = 12,
     min_depth_m: float = 0.05,
     occlusion_ratio: float = 1.15,
     occlusion_window_px: int = 3,
@@ -57,7 +58,7 @@ def splat_depth(
     fx, fy, cx, cy = K[0, 0], K[1, 1], K[0, 2], K[1, 2]
     u = np.rint(fx * p[:, 0] / z + cx).astype(np.int64)
     v = np.rint(fy * p[:, 1] / z + cy).astype(np.int64)
-    r = np.clip(np.rint(splat_scale * max(fx, fy) * spacing_m / z), 0, max_radius_px).astype(np.int64)
+    r = np.clip(np.ceil(splat_scale * max(fx, fy) * spacing_m / (2.0 * z)), 0, max_radius_px).astype(np.int64)
     inside = (u + r >= 0) & (u - r < width) & (v + r >= 0) & (v - r < height)
     u, v, z, r = u[inside], v[inside], z[inside], r[inside]
     zbuf = np.full(height * width, np.inf)

@@ -139,7 +139,8 @@ _VIEW_MARGIN_PX = 1e-6
 
 
 def pinhole_target(
-    src_camera: PinholeCamera, width: int, height: int, *, alpha: float = 0.0, max_angle_deg: float = 80.0
+    src_camera: PinholeCamera, width: int, height: int, *, alpha: float = 0.0, max_angle_deg: float = 80.0,
+    square_pixels: bool = False,
 ) -> PinholeCamera:
     """A pinhole camera for the undistorted view of ``src_camera``, sized ``width x height``.
 
@@ -151,13 +152,17 @@ def pinhole_target(
     every model. Border rays further than ``max_angle_deg`` off-axis (fisheye corners, which a
     pinhole view cannot hold) are pulled in to that angle along their azimuth. The rectangle is
     mapped onto the destination pixel centres ``0 .. width-1`` and ``0 .. height-1``, so fx / fy
-    follow the requested aspect ratio (fx != fy when it differs from the field of view's).
+    follow the requested aspect ratio (fx != fy when it differs from the field of view's). With
+    ``square_pixels`` both focal lengths take the larger value and the view is centred on the
+    rectangle: it is cropped along one axis instead of stretched (with ``alpha = 0`` every pixel
+    still sees the source).
 
     Args:
         src_camera: any camera model.
         width, height: destination size in pixels (>= 2).
         alpha: in [0, 1].
         max_angle_deg: in (0, 90), the widest off-axis angle kept.
+        square_pixels: force fx == fy.
     Returns:
         A :class:`PinholeCamera`.
     """
@@ -195,6 +200,10 @@ def pinhole_target(
     fx = (width - 1 + 2.0 * m) / (x1 - x0)
     fy = (height - 1 + 2.0 * m) / (y1 - y0)
     cx, cy = -x0 * fx - m, -y0 * fy - m
+    if square_pixels:
+        fx = fy = max(fx, fy)
+        cx = (width - 1) / 2.0 - fx * (x0 + x1) / 2.0
+        cy = (height - 1) / 2.0 - fy * (y0 + y1) / 2.0
     return PinholeCamera(int(width), int(height), fx, fy, cx, cy)
 
 

@@ -133,3 +133,19 @@ def resolve_data(cfg: DataConfig, *, need_train: bool = True, need_poses: bool =
     if probe.sparse_sources:
         sparse = _pick("sparse", cfg.sparse_source, probe.sparse_sources, sparse_preference, probe.path)
     return ResolvedData(setting, train, test, [str(s) for s in skipped], pose, sparse)
+
+
+def training_set(data: ResolvedData, cfg: DataConfig, *, offsets: tuple[int, ...] = (-1, 0, 1),
+                 with_sparse: bool = False):
+    """The snippets every self-supervised method trains on: the train sequences at ``cfg.size``
+    with the chosen pose source (and sparse source), capped to ``cfg.max_train_frames`` snippets
+    spread evenly over the set."""
+    import numpy as np
+
+    from depthbench.datasets.loader import SnippetDataset
+
+    ds = SnippetDataset(data.train, offsets=offsets, pose_source=data.pose_source,
+                        sparse_source=data.sparse_source if with_sparse else None, size=cfg.resize)
+    if cfg.max_train_frames and len(ds) > cfg.max_train_frames:
+        ds.items = ds.items[np.linspace(0, len(ds) - 1, cfg.max_train_frames).round().astype(int)]
+    return ds

@@ -25,7 +25,6 @@ The student sees low-resolution input (``student.size``), the teacher high-resol
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -33,9 +32,8 @@ import numpy as np
 import torch
 from torch import nn
 
-from depthbench.core.config import to_dict
 from depthbench.core.errors import ConfigError
-from depthbench.methods.data import DataConfig, resolve_data
+from depthbench.methods.data import DataConfig, resolve_data, training_set
 from depthbench.methods.losses import edge_aware_smoothness, ssi_distillation_loss
 from depthbench.methods.selfsup import (
     MetricHead,
@@ -261,49 +259,27 @@ class SelfTune:
         return student, head, teacher
 
     def run(self, cfg: SelfTuneConfig, run_dir: Path, *, resume: bool = False, progress: bool = True) -> dict:
-        from depthbench.core.runs import RunWriter
-        from depthbench.datasets.loader import SnippetDataset
-        from depthbench.methods.evaluation import evaluate_and_record
-        from depthbench.methods.training import fit, seed_everything
+        from depthbench.methods.base import train_and_evaluate
+        from depthbench.methods.training import seed_everything
 
-        run_dir = Path(run_dir)
         data = resolve_data(cfg.data)
         seed_everything(cfg.loop.seed)
         student, head, teacher = self.build(cfg)
         if cfg.norm.mode == "frozen":
             head.set_statistics(*student_statistics(student, cfg, data.train, data.pose_source))
-        offsets = (-1, 0, 1)
-        train = SnippetDataset(data.train, offsets=offsets, pose_source=data.pose_source, size=cfg.data.resize)
-        if cfg.data.max_train_frames and len(train) > cfg.data.max_train_frames:
-            keep = np.linspace(0, len(train) - 1, cfg.data.max_train_frames).round().astype(int)
-            train.items = train.items[keep]
-        writer = RunWriter(run_dir)
-        writer.write_config(to_dict(cfg) | {"method": self.name})
-        task = _SelfTuneTask(cfg, student, head, teacher, ref=offsets.index(0))
-        with writer:
-            fit(task, train, cfg.loop, run_dir, run_writer=writer, resume=resume, progress=progress)
-            student.eval()
-            head.eval()
-            predictor = self.predictor(student, head, cfg)
-            results = evaluate_and_record(predictor, data.test, dataset=cfg.data.dataset, writer=writer,
-                                          size=cfg.data.resize, scalings=tuple(cfg.scalings),
-                                          eval_stride=cfg.data.eval_stride)
-            writer.write_summary(
-                method=self.name, dataset=cfg.data.dataset, ablation=cfg.ablation, setting=data.setting or None,
-                seed=cfg.loop.seed,
-                extra={"losses": {"photo": cfg.loss.w_photo > 0, "d": cfg.loss.w_d > 0, "c": cfg.loss.w_c > 0},
-                       "from_scratch": not cfg.student.checkpoint, "teacher_space": cfg.teacher.space,
-                       "pose_source": data.pose_source, "data": data.describe(),
-                       "normalisation": {"mode": cfg.norm.mode, "stat_lo": float(head.stat_lo),
-                                         "stat_hi": float(head.stat_hi), "a": float(head.a.detach()),
-                                         "b": float(head.b.detach())}})
-        none = results.get("none") or next(iter(results.values()))
-        s = none.summary
-        headline = (f"abs_rel {s['metrics']['abs_rel']['mean']:.3f}, rmse {s['metrics']['rmse']['mean']:.3f} m "
-                    f"({none.scaling})")
-        if "median" in results:
-            headline += f"; median ratio {json.dumps(results['median'].summary['scale'].get('median'))}"
-        return {"headline": headline, "results": results}
+        train = training_set(data, cfg.data)
+        task = _SelfTuneTask(cfg, student, head, teacher, ref=1)
+
+        def extra():
+            return {"losses": {"photo": cfg.loss.w_photo > 0, "d": cfg.loss.w_d > 0, "c": cfg.loss.w_c > 0},
+                    "from_scratch": not cfg.student.checkpoint, "teacher_space": cfg.teacher.space,
+                    "normalisation": {"mode": cfg.norm.mode, "stat_lo": float(head.stat_lo),
+                                      "stat_hi": float(head.stat_hi), "a": float(head.a.detach()),
+                                      "b": float(head.b.detach())}}
+
+        return train_and_evaluate(method=self.name, cfg=cfg, run_dir=run_dir, data=data, task=task, train_set=train,
+                                  predictor=lambda: self.predictor(student, head, cfg), ablation=cfg.ablation,
+                                  scalings=tuple(cfg.scalings), extra=extra, resume=resume, progress=progress)
 
     @staticmethod
     def predictor(student: nn.Module, head: MetricHead, cfg: SelfTuneConfig):
@@ -320,16 +296,11 @@ class SelfTune:
     @classmethod
     def load_predictor(cls, run_dir: Path):
         """Rebuild a finished run's predictor from its config and checkpoint (``depthbench predict``)."""
-        from depthbench.core.config import from_dict, read_yaml
-        from depthbench.methods.training import CHECKPOINT_NAME
+        from depthbench.methods.base import load_run_config
+        from depthbench.methods.training import load_modules
 
-        run_dir = Path(run_dir)
-        saved = read_yaml(run_dir / "config.yaml")
-        saved.pop("method", None)
-        cfg = from_dict(SelfTuneConfig, saved, where=str(run_dir / "config.yaml"))
-        state = torch.load(run_dir / CHECKPOINT_NAME, map_location="cpu", weights_only=False)
+        cfg = load_run_config(cls, run_dir)
         student = load_network(cfg.student.network, cfg.student.checkpoint)  # the same architecture
-        student.load_state_dict(state["modules"]["student"])
         head = MetricHead(cfg.min_depth_m, cfg.max_depth_m, per_image=cfg.norm.mode == "per-image")
-        head.load_state_dict(state["modules"]["head"])
+        load_modules(run_dir, {"student": student, "head": head})
         return cls.predictor(student.eval(), head.eval(), cfg), cfg

@@ -28,7 +28,8 @@ from torch.utils.data import DataLoader, Dataset, DistributedSampler, Sampler
 from depthbench.core.errors import InputError
 from depthbench.core.io import atomic_path
 
-__all__ = ["LoopConfig", "TrainTask", "fit", "seed_everything", "DistContext", "dist_context", "CHECKPOINT_NAME"]
+__all__ = ["LoopConfig", "TrainTask", "fit", "seed_everything", "DistContext", "dist_context", "CHECKPOINT_NAME",
+           "load_modules"]
 
 CHECKPOINT_NAME = "checkpoint.pt"
 
@@ -283,3 +284,13 @@ def fit(
         if on_epoch_end is not None:
             on_epoch_end(epoch)
     return {"epochs": config.epochs, "steps": step, "last": last}
+
+
+def load_modules(run_dir: str | os.PathLike, modules: dict[str, nn.Module]) -> None:
+    """Load the modules' weights from a run's last checkpoint (``checkpoint.pt``)."""
+    path = Path(run_dir) / CHECKPOINT_NAME
+    if not path.exists():
+        raise InputError(path, "no checkpoint in the run directory")
+    state = torch.load(path, map_location="cpu", weights_only=False)
+    for name, module in modules.items():
+        module.load_state_dict(state["modules"][name])

@@ -64,11 +64,19 @@ def test_project_error_is_one_line_exit_2(tmp_path, capsys):
     assert err == f"depthbench inspect: error: {tmp_path / 'missing.h5'}: no such file\n"
 
 
-def test_not_built_commands_say_so(capsys):
-    for name in ("run", "predict"):
-        assert main([name, "euroc"]) == 2
-        err = capsys.readouterr().err
-        assert err.count("\n") == 1 and "not built yet" in err
+def test_unknown_method_lists_the_known_ones(capsys):
+    assert main(["run", "selftun"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "unknown method 'selftun' (did you mean 'selftune'?)" in err
+
+
+def test_unknown_preset_and_ablation(capsys):
+    assert main(["run", "selftune", "--preset", "gpu"]) == 2
+    assert "unknown preset 'gpu'; known: cpu, paper, tiny" in capsys.readouterr().err
+    assert main(["run", "selftune", "--ablation", "no-lx"]) == 2
+    assert "unknown ablation 'no-lx' for selftune; known: full, no-lc" in capsys.readouterr().err
+    assert main(["run", "selftune", "--set", "loss.w_x=1"]) == 2
+    assert "unknown key(s) w_x" in capsys.readouterr().err
 
 
 def test_prepare_without_src_says_where_to_get_the_data(capsys):

@@ -1,5 +1,6 @@
 from __future__ import annotations
 
+import subprocess
 import sys
 
 import pytest
@@ -18,12 +19,12 @@ def test_lazy_declare_imports_on_get():
 
 
 def test_listing_does_not_import_plugins():
-    sys.modules.pop("depthbench.methods.registry", None)
-    from depthbench.methods.registry import METHODS
-
-    names = METHODS.names()
-    assert "selftune" in names and "teacher-median" in names
-    assert "depthbench.methods.selftune" not in sys.modules
+    code = ("import sys; from depthbench.cli.main import main; main(['list']); "
+            "heavy = [m for m in ('depthbench.methods.selftune', 'depthbench.datasets.euroc', 'torch', 'h5py') "
+            "if m in sys.modules]; print('HEAVY', heavy)")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert "selftune" in proc.stdout and "teacher-median" in proc.stdout and "euroc" in proc.stdout
+    assert proc.stdout.strip().splitlines()[-1] == "HEAVY []"
 
 
 def test_duplicates_rejected():

@@ -64,11 +64,14 @@ def test_poses_at_times_applies_extrinsic_and_reports_outside(tmp_path):
     path = write(tmp_path, "t.txt", "0.0 0 0 0 0 0 0 1\n1.0 2 0 0 0 0 0 1\n")
     T_body_cam = np.eye(4)
     T_body_cam[:3, 3] = [0.0, 0.5, 0.0]
-    T, valid = poses_at_times(read_trajectory(path), np.array([250_000_000, 1_000_000_000, 1_000_000_001]),
-                              T_body_cam)
-    np.testing.assert_array_equal(valid, [True, True, False])
+    T, valid = poses_at_times(read_trajectory(path), np.array([250_000_000, 1_000_000_000, 1_000_500_000,
+                                                               1_001_000_001, -1]), T_body_cam)
+    # within END_TOLERANCE_NS (1 ms) past the end: the end pose; beyond it: invalid
+    np.testing.assert_array_equal(valid, [True, True, True, False, True])
     np.testing.assert_allclose(T[0, :3, 3], [0.5, 0.5, 0.0])
     np.testing.assert_allclose(T[1, :3, 3], [2.0, 0.5, 0.0])
+    np.testing.assert_allclose(T[2, :3, 3], [2.0, 0.5, 0.0])
+    np.testing.assert_allclose(T[4, :3, 3], [0.0, 0.5, 0.0])
 
 
 @pytest.mark.parametrize("name,text,message", [

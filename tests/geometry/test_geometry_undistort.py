@@ -153,3 +153,17 @@ def test_remap_between_any_cameras_and_bad_input():
         UndistortMap(EUROC_HALF, pinhole_target(EUROC_HALF, 100, 80)).apply(np.zeros((240, 375), np.uint8))
     with pytest.raises(GeometryError, match="alpha must be in"):
         pinhole_target(EUROC_HALF, 100, 80, alpha=1.5)
+
+
+def test_square_pixel_target_crops_instead_of_stretching():
+    from depthbench.geometry.cameras import RadTanCamera
+    from depthbench.geometry.undistort import UndistortMap, pinhole_target
+
+    cam = RadTanCamera(752, 480, 458.654, 457.296, 367.215, 248.375, -0.28340811, 0.07395907, 0.00019359,
+                       1.76187114e-05)
+    stretched = pinhole_target(cam, 752, 501)
+    square = pinhole_target(cam, 752, 501, square_pixels=True)
+    assert stretched.fx != pytest.approx(stretched.fy, rel=1e-3)
+    assert square.fx == square.fy == max(stretched.fx, stretched.fy)
+    # still no black border: every destination pixel sees the source
+    assert UndistortMap(cam, square).valid.all()

@@ -1,0 +1,125 @@
+"""``monodepth2``: self-supervised depth from scratch on given poses (the paper's retrained baseline).
+
+A ResNet-18 encoder + monodepth2 decoder (``resnet18_md2``, random initialisation: ImageNet
+weights are not available here) predicts sigmoid disparities at four scales; each is upsampled to
+the input resolution, mapped to depth with ``disp_to_depth`` and scored with the minimum
+reprojection loss over t−1, t+1 with auto-masking; edge-aware smoothness on each scale's
+mean-normalised disparity is weighted ``w_sm / 2^scale``; the losses are averaged over scales.
+The poses are the dataset's VIO source in place of monodepth2's PoseNet, as the paper retrained it,
+so the depth it learns is metric to the extent the poses are.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import torch
+import torch.nn.functional as F
+
+from depthbench.methods.data import DataConfig, resolve_data, training_set
+from depthbench.methods.losses import disp_to_depth, edge_aware_smoothness
+from depthbench.methods.selfsup import photometric_terms, relative_poses, resize_images
+from depthbench.methods.training import LoopConfig
+
+__all__ = ["Monodepth2", "Monodepth2Config"]
+
+
+@dataclass(frozen=True)
+class Monodepth2Config:
+    """monodepth2's defaults, indoor depth range."""
+
+    data: DataConfig = field(default_factory=lambda: DataConfig(size=(128, 192)))
+    network: str = "resnet18_md2"
+    scales: int = 4
+    min_depth_m: float = 0.1
+    max_depth_m: float = 10.0
+    w_sm: float = 1e-3
+    automask: bool = True
+    alpha: float = 0.85
+    loop: LoopConfig = field(default_factory=lambda: LoopConfig(epochs=20, batch_size=12, lr=1e-4,
+                                                                lr_step_epochs=15, lr_gamma=0.1))
+    scalings: tuple[str, ...] = ("none", "median")
+    ablation: str = "full"
+
+
+class _Monodepth2Task:
+    def __init__(self, cfg: Monodepth2Config, net, ref: int):
+        self.cfg, self.ref = cfg, ref
+        self.nets = {"network": net}
+
+    def modules(self):
+        return self.nets
+
+    def param_groups(self):
+        return [{"params": list(self.nets["network"].parameters())}]
+
+    def training_step(self, batch, step):
+        cfg = self.cfg
+        images = batch["images"]
+        target = images[:, self.ref]
+        H, W = target.shape[-2:]
+        T_src_tgt = relative_poses(batch["T_world_cam"], self.ref)
+        net = self.nets["network"]
+        disps = net.module.forward_multiscale(target) if hasattr(net, "module") else net.forward_multiscale(target)
+        photo, smooth = [], []
+        for s, disp in enumerate(disps[: cfg.scales]):
+            up = F.interpolate(disp, size=(H, W), mode="bilinear", align_corners=False)
+            _, depth = disp_to_depth(up, cfg.min_depth_m, cfg.max_depth_m)
+            photo.append(photometric_terms(images, self.ref, depth, T_src_tgt, batch["K"], automask=cfg.automask,
+                                           alpha=cfg.alpha).loss)
+            smooth.append(edge_aware_smoothness(disp, resize_images(target, tuple(disp.shape[-2:]))) / 2**s)
+        out = {"photo": torch.stack(photo).mean(), "smooth": torch.stack(smooth).mean()}
+        out["loss"] = out["photo"] + cfg.w_sm * out["smooth"]
+        return out
+
+
+class Monodepth2:
+    """Monodepth2-style self-supervision with given poses."""
+
+    name = "monodepth2"
+    config_class = Monodepth2Config
+    trains = True
+    ablations = {"full": [], "no-automask": ["automask=false"], "gt-poses": ["data.pose_source=gt"]}
+
+    @staticmethod
+    def default_run_id(config: Monodepth2Config) -> str:
+        from depthbench.core.runs import run_id_for
+
+        return run_id_for("monodepth2", config.data.dataset, ablation=config.ablation,
+                          setting=config.data.setting or None, seed=config.loop.seed)
+
+    @staticmethod
+    def predictor(net, cfg: Monodepth2Config):
+        @torch.no_grad()
+        def predict(images, K, extras):
+            disp = net.forward_multiscale(images)[0]
+            return disp_to_depth(disp, cfg.min_depth_m, cfg.max_depth_m)[1][:, 0]
+
+        return predict
+
+    def run(self, cfg: Monodepth2Config, run_dir: Path, *, resume: bool = False, progress: bool = True) -> dict:
+        from depthbench.methods.base import train_and_evaluate
+        from depthbench.methods.networks import build_network
+        from depthbench.methods.training import seed_everything
+
+        data = resolve_data(cfg.data)
+        seed_everything(cfg.loop.seed)
+        net = build_network(cfg.network)
+        train = training_set(data, cfg.data)
+        task = _Monodepth2Task(cfg, net, ref=1)
+        return train_and_evaluate(method=self.name, cfg=cfg, run_dir=run_dir, data=data, task=task, train_set=train,
+                                  predictor=lambda: self.predictor(net, cfg), ablation=cfg.ablation,
+                                  scalings=tuple(cfg.scalings), extra={"from_scratch": True},
+                                  resume=resume, progress=progress)
+
+    @classmethod
+    def load_predictor(cls, run_dir: Path):
+        from depthbench.methods.base import load_run_config
+        from depthbench.methods.networks import build_network
+        from depthbench.methods.training import load_modules
+
+        cfg = load_run_config(cls, run_dir)
+        net = build_network(cfg.network)
+        load_modules(run_dir, {"network": net})
+        return cls.predictor(net.eval(), cfg), cfg

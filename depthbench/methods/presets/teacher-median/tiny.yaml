@@ -1,0 +1,3 @@
+# Tests: the stored size.
+data:
+  size: [64, 96]

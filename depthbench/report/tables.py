@@ -1,0 +1,433 @@
+"""Tables I-III and the scale check, built from run summaries and rendered as LaTeX, Markdown and CSV.
+
+Numbers come from ``summary.json`` only. Runs sharing (method, ablation, dataset, setting) — seeds
+of one configuration — form one row whose value is the mean of their summary means; with one run
+the row shows that run's summary numbers exactly. LaTeX and Markdown show 3 decimals, the CSV
+the full values. In each data group, the best value of each column at the shown precision is bold
+(ties all bold), as in the paper.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+from depthbench.core.runs import DEFAULT_ABLATION, Run
+from depthbench.metrics.depth import EIGEN_METRICS, metric_info
+from depthbench.metrics.protocol import SCALING_LABELS
+from depthbench.report.names import (
+    ABLATION_LOSSES,
+    ABLATION_MODEL_LABELS,
+    TEACHER_DEPTH,
+    ablation_sort_key,
+    data_label,
+    data_sort_key,
+    method_label,
+    method_sort_key,
+)
+
+__all__ = ["Entry", "MetricColumn", "TextColumn", "Row", "Table", "group_runs", "comparison_table",
+           "ablation_table", "teacher_table", "scale_table", "render_latex", "render_markdown", "render_csv"]
+
+DECIMALS = 3
+
+
+# --------------------------------------------------------------------------------------------
+# grouping
+# --------------------------------------------------------------------------------------------
+@dataclass
+class Entry:
+    """The runs of one configuration on one data setting (usually one run per seed)."""
+
+    method: str
+    ablation: str
+    dataset: str
+    setting: str | None
+    data: str
+    runs: list[Run] = field(default_factory=list)
+
+    @property
+    def primary_scaling(self) -> str:
+        return self.runs[0].primary_scaling
+
+    def mean(self, metric: str, scaling: str | None = None) -> float | None:
+        """Mean over the runs of their summary mean (runs lacking the evaluation are left out)."""
+        s = scaling or self.primary_scaling
+        vals = [r.mean(metric, s) for r in self.runs]
+        vals = [v for v in vals if v is not None]
+        return math.fsum(vals) / len(vals) if vals else None
+
+    def scale_stats(self, scaling: str = "median") -> dict[str, Any] | None:
+        ev = self.runs[0].evaluation(scaling)
+        return None if ev is None else ev.get("scale")
+
+    def losses(self) -> dict[str, bool | None]:
+        """Which losses were used and whether from scratch: the run's own record, else by ablation."""
+        s = self.runs[0].summary
+        known = ABLATION_LOSSES.get(self.ablation, {})
+        rec = s.get("losses") if isinstance(s.get("losses"), dict) else {}
+        out: dict[str, bool | None] = {}
+        for k in ("photo", "d", "c"):
+            out[k] = bool(rec[k]) if k in rec else known.get(k)
+        out["from_scratch"] = bool(s["from_scratch"]) if "from_scratch" in s else known.get("from_scratch")
+        return out
+
+    @property
+    def label(self) -> str:
+        """The method's display name; a teacher run that records ``teacher`` shows it."""
+        teacher = self.runs[0].summary.get("teacher")
+        if self.method == "teacher-median" and isinstance(teacher, str) and teacher:
+            return f"Teacher ({teacher})"
+        return method_label(self.method)
+
+    @property
+    def run_ids(self) -> list[str]:
+        return [r.run_id for r in self.runs]
+
+
+def group_runs(runs: list[Run]) -> list[Entry]:
+    """Runs grouped by (method, ablation, dataset, setting), sorted by data, method, ablation."""
+    groups: dict[tuple, Entry] = {}
+    for r in sorted(runs, key=lambda r: r.run_id):
+        key = (r.method, r.ablation, r.dataset, r.setting)
+        if key not in groups:
+            groups[key] = Entry(r.method, r.ablation, r.dataset, r.setting, data_label(r))
+        groups[key].runs.append(r)
+    return sorted(groups.values(), key=lambda e: (data_sort_key(e.data), method_sort_key(e.method),
+                                                  ablation_sort_key(e.ablation)))
+
+
+# --------------------------------------------------------------------------------------------
+# the table model
+# --------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class TextColumn:
+    key: str
+    header_tex: str
+    header_md: str
+
+
+@dataclass(frozen=True)
+class MetricColumn:
+    key: str
+    metric: str
+    scaling: str | None  # None: the row's primary scaling
+    header_tex: str
+    header_md: str
+    lower_is_better: bool
+
+
+@dataclass
+class Row:
+    group: str
+    tex: dict[str, str]
+    md: dict[str, str]
+    values: dict[str, float | None]
+    csv: dict[str, Any]
+
+
+@dataclass
+class Table:
+    name: str
+    title: str
+    caption: str
+    label: str
+    text_columns: list[TextColumn]
+    metric_columns: list[MetricColumn]
+    header_groups: list[tuple[str, list[str]]]  # (title, metric column keys), left to right
+    rows: list[Row]
+    bold: bool = True
+    text_spec: str | None = None  # LaTeX column spec of the text columns (default l|c|c...)
+
+    def best(self) -> set[tuple[int, str]]:
+        """(row index, column key) of the cells shown bold."""
+        out: set[tuple[int, str]] = set()
+        if not self.bold:
+            return out
+        groups: dict[str, list[int]] = {}
+        for i, r in enumerate(self.rows):
+            groups.setdefault(r.group, []).append(i)
+        for idx in groups.values():
+            for col in self.metric_columns:
+                shown = [(i, float(_num(self.rows[i].values[col.key]))) for i in idx
+                         if self.rows[i].values.get(col.key) is not None]
+                if len(shown) < 2:
+                    continue
+                target = (min if col.lower_is_better else max)(v for _, v in shown)
+                out.update((i, col.key) for i, v in shown if v == target)
+        return out
+
+
+def _eigen_columns(scaling: str | None = None, suffix: str = "") -> list[MetricColumn]:
+    cols = []
+    for m in EIGEN_METRICS:
+        info = metric_info(m)
+        arrow = "↓" if info.lower_is_better else "↑"
+        cols.append(MetricColumn(m + suffix, m, scaling, info.label_tex, f"{info.label_md} {arrow}",
+                                 info.lower_is_better))
+    return cols
+
+
+def _eigen_groups(cols: list[MetricColumn]) -> list[tuple[str, list[str]]]:
+    lower = [c.key for c in cols if c.lower_is_better]
+    higher = [c.key for c in cols if not c.lower_is_better]
+    return [("Lower is better", lower), ("Higher is better", higher)]
+
+
+def _identity(e: Entry, scaling: str) -> dict[str, Any]:
+    return {"method": e.method, "ablation": e.ablation, "dataset": e.dataset, "setting": e.setting or "",
+            "data": e.data, "scaling": scaling}
+
+
+def _metric_row(e: Entry, group: str, tex: dict, md: dict, cols: list[MetricColumn], extra_csv: dict) -> Row:
+    values = {c.key: e.mean(c.metric, c.scaling) for c in cols}
+    scaling = e.primary_scaling
+    csv_row = {**_identity(e, scaling), **extra_csv, **values, "n_runs": len(e.runs),
+               "run_ids": " ".join(e.run_ids)}
+    return Row(group, tex, md, values, csv_row)
+
+
+def comparison_table(entries: list[Entry]) -> Table:
+    """Table I: every method's main configuration (ablation ``full``) on every data setting."""
+    cols = _eigen_columns()
+    rows = []
+    for e in entries:
+        if e.ablation != DEFAULT_ABLATION:
+            continue
+        label = e.label
+        scaling = SCALING_LABELS.get(e.primary_scaling, e.primary_scaling)
+        texts = {"method": label, "data": e.data, "scaling": scaling}
+        rows.append(_metric_row(e, e.data, _tex_all(texts), texts, cols, {}))
+    return Table(
+        name="table1_comparison",
+        title="Table I: comparison",
+        caption="Quantitative comparison. Scaling: metric = prediction used as is; GT median = "
+                "per-frame median(gt)/median(pred) scaling.",
+        label="tab:comparison",
+        text_columns=[TextColumn("method", "Method", "Method"), TextColumn("data", "Data", "Data"),
+                      TextColumn("scaling", "Scaling", "Scaling")],
+        metric_columns=cols, header_groups=_eigen_groups(cols), rows=rows,
+    )
+
+
+def _check(v: bool | None) -> tuple[str, str]:
+    if v is None:
+        return "?", "?"
+    return (r"\checkmark", "✓") if v else ("", "")
+
+
+def ablation_table(entries: list[Entry]) -> Table:
+    """Table II: the SelfTune ablations (loss check marks, from-scratch variant)."""
+    cols = _eigen_columns()
+    rows = []
+    chosen = [e for e in entries if e.method == "selftune" and e.ablation != TEACHER_DEPTH]
+    chosen.sort(key=lambda e: (data_sort_key(e.data), ablation_sort_key(e.ablation)))
+    for e in chosen:
+        losses = e.losses()
+        model = ABLATION_MODEL_LABELS.get(e.ablation, "SelfTune" if e.ablation in ("photo-only", "no-lc",
+                                                                                  DEFAULT_ABLATION)
+                                          else f"SelfTune ({e.ablation})")
+        tex = {"model": _tex(model), "data": _tex(e.data)}
+        md = {"model": model, "data": e.data}
+        for k in ("photo", "d", "c", "from_scratch"):
+            tex[k], md[k] = _check(losses[k])
+        extra = {f"L_{k}" if k != "from_scratch" else k: ("" if losses[k] is None else int(bool(losses[k])))
+                 for k in ("photo", "d", "c", "from_scratch")}
+        rows.append(_metric_row(e, e.data, tex, md, cols, extra))
+    return Table(
+        name="table2_ablation",
+        title="Table II: ablation",
+        caption="Ablation of SelfTune. SelfTune* trains the student from scratch.",
+        label="tab:ablation",
+        text_columns=[TextColumn("model", "Model", "Model"), TextColumn("data", "Data", "Data"),
+                      TextColumn("photo", "$L_{photo}$", "L_photo"), TextColumn("d", "$L_{d}$", "L_d"),
+                      TextColumn("c", "$L_{c}$", "L_c"), TextColumn("from_scratch", "Scratch", "Scratch")],
+        metric_columns=cols, header_groups=_eigen_groups(cols), rows=rows, text_spec="l|c|cccc",
+    )
+
+
+def teacher_table(entries: list[Entry]) -> Table:
+    """Table III: a depth-space teacher against the inverse-depth one, for settings that have one."""
+    cols = _eigen_columns()
+    with_depth = {e.data for e in entries if e.ablation == TEACHER_DEPTH}
+    order = {("teacher-median", DEFAULT_ABLATION): 0, ("teacher-median", TEACHER_DEPTH): 1,
+             ("selftune", DEFAULT_ABLATION): 2, ("selftune", TEACHER_DEPTH): 3}
+    labels = {0: ("Teacher", "inverse depth"), 1: ("Teacher", "depth"),
+              2: ("SelfTune", "inverse depth"), 3: ("SelfTune", "depth")}
+    chosen = [e for e in entries if e.data in with_depth and (e.method, e.ablation) in order]
+    chosen.sort(key=lambda e: (data_sort_key(e.data), order[(e.method, e.ablation)]))
+    rows = []
+    for e in chosen:
+        method, space = labels[order[(e.method, e.ablation)]]
+        scaling = SCALING_LABELS.get(e.primary_scaling, e.primary_scaling)
+        texts = {"method": method, "data": e.data, "space": space, "scaling": scaling}
+        rows.append(_metric_row(e, e.data, _tex_all(texts), texts, cols, {"teacher_space": space}))
+    return Table(
+        name="table3_teacher",
+        title="Table III: pretrained teacher",
+        caption="A teacher that predicts depth (LeReS-like) against one that predicts inverse depth "
+                "(MiDaS); the teachers alone are median-scaled with GT.",
+        label="tab:teacher",
+        text_columns=[TextColumn("method", "Method", "Method"), TextColumn("data", "Data", "Data"),
+                      TextColumn("space", "Teacher space", "Teacher space"),
+                      TextColumn("scaling", "Scaling", "Scaling")],
+        metric_columns=cols, header_groups=_eigen_groups(cols), rows=rows,
+    )
+
+
+def _fmt_ratio(stats: dict[str, Any] | None) -> str:
+    if not stats or stats.get("mean") is None:
+        return ""
+    std = stats.get("std")
+    return f"{stats['mean']:.3f} ± {std:.3f}" if std is not None else f"{stats['mean']:.3f}"
+
+
+def scale_table(entries: list[Entry]) -> Table:
+    """Unscaled and GT-median-scaled results side by side for every run configuration."""
+    picked = ("abs_rel", "rmse", "a1")
+    cols = []
+    for scaling, suffix in (("none", "@none"), ("median", "@median")):
+        for m in picked:
+            info = metric_info(m)
+            arrow = "↓" if info.lower_is_better else "↑"
+            cols.append(MetricColumn(m + suffix, m, scaling, info.label_tex, f"{info.label_md} {arrow}",
+                                     info.lower_is_better))
+    rows = []
+    for e in entries:
+        ratio = _fmt_ratio(e.scale_stats("median"))
+        variant = e.ablation
+        texts = {"method": e.label, "variant": variant, "data": e.data, "ratio": ratio}
+        tex = _tex_all(texts)
+        stats = e.scale_stats("median") or {}
+        rows.append(_metric_row(e, e.data, tex, texts, cols,
+                                {"median_ratio_mean": stats.get("mean"), "median_ratio_std": stats.get("std")}))
+    return Table(
+        name="table4_scale",
+        title="Scale check: unscaled vs GT-median-scaled",
+        caption="Every run scored as metric (unscaled) and after per-frame GT median scaling; the "
+                "gap is the scale error. Ratio: mean ± std of the per-frame median(gt)/median(pred).",
+        label="tab:scale",
+        text_columns=[TextColumn("method", "Method", "Method"), TextColumn("variant", "Variant", "Variant"),
+                      TextColumn("data", "Data", "Data"), TextColumn("ratio", "Ratio", "Median ratio")],
+        metric_columns=cols,
+        header_groups=[("Unscaled (metric)", [c.key for c in cols[:3]]),
+                       ("GT median scaled", [c.key for c in cols[3:]])],
+        rows=rows, bold=False,
+    )
+
+
+# --------------------------------------------------------------------------------------------
+# rendering
+# --------------------------------------------------------------------------------------------
+_TEX_ESCAPES = {"\\": r"\textbackslash{}", "&": r"\&", "%": r"\%", "$": r"\$", "#": r"\#", "_": r"\_",
+                "{": r"\{", "}": r"\}", "~": r"\textasciitilde{}", "^": r"\textasciicircum{}",
+                "±": r"$\pm$"}
+
+
+def _tex(text: str) -> str:
+    return "".join(_TEX_ESCAPES.get(c, c) for c in str(text))
+
+
+def _tex_all(texts: dict[str, str]) -> dict[str, str]:
+    return {k: _tex(v) for k, v in texts.items()}
+
+
+def _num(v: float | None) -> str:
+    return "--" if v is None else f"{v:.{DECIMALS}f}"
+
+
+def render_latex(table: Table) -> str:
+    """A booktabs table laid out like the paper's (``\\usepackage{booktabs,multirow,amssymb}``)."""
+    best = table.best()
+    ncols = len(table.text_columns) + len(table.metric_columns)
+    text_spec = table.text_spec or "|".join(["l"] + ["c"] * (len(table.text_columns) - 1))
+    spec = text_spec + "|" + \
+        "|".join("c" * len(keys) for _, keys in table.header_groups)
+    lines = [
+        "% Generated by depthbench report from run summaries; do not edit by hand.",
+        "% Needs \\usepackage{booktabs}, \\usepackage{multirow}, \\usepackage{amssymb} and \\usepackage{graphicx}.",
+        r"\begin{table}[t]",
+        r"\centering",
+        rf"\caption{{{_tex(table.caption)}}}",
+        rf"\label{{{table.label}}}",
+        r"\resizebox{\columnwidth}{!}{%",
+        rf"\begin{{tabular}}{{{spec}}}",
+        r"\toprule",
+    ]
+    head1 = [rf"\multirow{{2}}{{*}}{{{c.header_tex}}}" for c in table.text_columns]
+    for gi, (title, keys) in enumerate(table.header_groups):
+        align = "c|" if gi < len(table.header_groups) - 1 else "c"
+        head1.append(rf"\multicolumn{{{len(keys)}}}{{{align}}}{{{title}}}")
+    lines.append(" & ".join(head1) + r" \\")
+    by_key = {c.key: c for c in table.metric_columns}
+    head2 = [""] * len(table.text_columns)
+    for _, keys in table.header_groups:
+        head2.extend(by_key[k].header_tex for k in keys)
+    lines.append(" & ".join(head2) + r" \\")
+    lines.append(r"\midrule")
+    order = [k for _, keys in table.header_groups for k in keys]
+    previous = None
+    for i, row in enumerate(table.rows):
+        if previous is not None and row.group != previous:
+            lines.append(r"\midrule")
+        previous = row.group
+        cells = [row.tex.get(c.key, "") for c in table.text_columns]
+        for k in order:
+            s = _num(row.values.get(k))
+            cells.append(rf"\textbf{{{s}}}" if (i, k) in best else s)
+        lines.append(" & ".join(cells) + r" \\")
+    if not table.rows:
+        lines.append(rf"\multicolumn{{{ncols}}}{{c}}{{no runs}} \\")
+    lines += [r"\bottomrule", r"\end{tabular}", "}", r"\end{table}", ""]
+    return "\n".join(lines)
+
+
+def render_markdown(table: Table) -> str:
+    """A GitHub-flavoured Markdown table; bold marks the best per data group."""
+    best = table.best()
+    by_key = {c.key: c for c in table.metric_columns}
+    order = [k for _, keys in table.header_groups for k in keys]
+    head = [c.header_md for c in table.text_columns]
+    multi = len({c.scaling for c in table.metric_columns}) > 1
+    for title, keys in table.header_groups:
+        for k in keys:
+            head.append(f"{by_key[k].header_md} ({title.split(' (')[0]})" if multi else by_key[k].header_md)
+    lines = [f"### {table.title}", "", table.caption, ""]
+    lines.append("| " + " | ".join(head) + " |")
+    lines.append("|" + "|".join([":--"] * len(table.text_columns) + ["--:"] * len(order)) + "|")
+    for i, row in enumerate(table.rows):
+        cells = [row.md.get(c.key, "") for c in table.text_columns]
+        for k in order:
+            v = row.values.get(k)
+            s = "–" if v is None else f"{v:.{DECIMALS}f}"
+            cells.append(f"**{s}**" if (i, k) in best else s)
+        lines.append("| " + " | ".join(cells) + " |")
+    if not table.rows:
+        lines.append("| " + " | ".join(["no runs"] + [""] * (len(head) - 1)) + " |")
+    lines.append("")
+    return "\n".join(lines)
+
+
+def render_csv(table: Table) -> str:
+    """Full-precision values (shortest round-trip text) with each row's identity and run ids."""
+    best = table.best()
+    columns: list[str] = []
+    for r in table.rows:
+        for k in r.csv:
+            if k not in columns:
+                columns.append(k)
+    columns.append("best")
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(columns)
+    for i, r in enumerate(table.rows):
+        marks = " ".join(c.key for c in table.metric_columns if (i, c.key) in best)
+        out = []
+        for c in columns:
+            v = marks if c == "best" else r.csv.get(c)
+            out.append("" if v is None else repr(v) if isinstance(v, float) else str(v))
+        w.writerow(out)
+    return buf.getvalue()

@@ -1,0 +1,141 @@
+"""Image formation: Lambertian shading, textures at physical scale, exposure, optics, sensor noise.
+
+Per pixel: ``radiance = albedo * brightness * (ambient + sum_l I_l max(0, n.l) / (1 + (d_l / r0)^2))``
+(``r0`` per world: 3 m, more where lights are sparse), the light sum normalised so that an
+unoccluded surface facing a typical light gets about 1. The camera multiplies by a gain: a
+partial auto-exposure that pulls the frame's median linear level towards ``exposure_target``
+(strength ``auto_exposure``: 0 = fixed exposure, 1 = full), times a smooth drift
+``exp(exposure_log_std * s(t))`` (``s`` a sum of sinusoids of period ~``exposure_period_s``, a
+deterministic function of time), times a tiny per-frame jitter; it applies vignetting and a
+Gaussian blur, adds shot and read noise, clips, applies the gamma curve and quantises to uint8.
+Textures are sampled trilinearly from mip levels chosen by the pixel footprint on the surface
+(metres per pixel over metres per texel), which avoids aliasing on far and grazing surfaces.
+No shadows, no specular highlights.
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+from depthbench.core.errors import ShapeError
+
+__all__ = ["render_view", "exposure_gain", "shade"]
+
+
+
+def exposure_gain(tau: float, params, seed) -> float:
+    """Smooth auto-exposure gain at time ``tau`` (seconds), deterministic in ``seed``."""
+    if params.exposure_log_std == 0:
+        return 1.0
+    rng = np.random.default_rng([*seed, 0xE7])
+    total = 0.0
+    count = 4
+    for _ in range(count):
+        period = params.exposure_period_s * rng.uniform(0.5, 2.0)
+        total += np.sin(2 * np.pi * tau / period + rng.uniform(0, 2 * np.pi))
+    return float(np.exp(params.exposure_log_std * total / np.sqrt(count / 2)))
+
+
+def shade(world, buf, K, params) -> np.ndarray:
+    """(H, W, 3) float32 linear radiance of the visible surfaces (0 where there is none)."""
+    H, W = buf.depth_m.shape
+    flat_hit = np.isfinite(buf.depth_m).ravel()
+    out = np.zeros((H * W, 3), np.float32)
+    if not flat_hit.any():
+        return out.reshape(H, W, 3)
+    idx = None if flat_hit.all() else np.flatnonzero(flat_hit)
+
+    def take(a, ch):
+        a = a.reshape(H * W, ch) if ch > 1 else a.reshape(H * W)
+        return a if idx is None else a[idx]
+
+    z = take(buf.depth_m, 1)
+    D = take(buf.dirs_world, 3)
+    n = take(buf.normal, 3)
+    mat = take(buf.material, 1)
+    uv = take(buf.uv_m, 2)
+    dn2 = np.einsum("ij,ij->i", D, D)
+    p = D * z[:, None]
+    p += buf.origin[None].astype(np.float32)
+    cos_view = np.abs(np.einsum("ij,ij->i", n, D)) / np.sqrt(dn2)
+    focal = np.float32(0.5 * (K[0, 0] + K[1, 1]))
+    footprint = z * dn2 / (focal * np.maximum(cos_view, np.float32(0.2)))
+    scale = world.mat_scale[mat]
+    level = np.log2(np.maximum(footprint / scale, np.float32(1e-6))) + np.float32(params.lod_bias)
+    tx = uv[:, 0] / scale + world.mat_offset[mat, 0]
+    ty = world.mat_offset[mat, 1] - uv[:, 1] / scale
+    albedo = world.atlas.sample(world.mat_tex[mat], tx, ty, level)
+    albedo *= world.mat_tint[mat]
+    irr = np.full((len(z), 3), params.ambient, np.float32)
+    inv_falloff2 = np.float32(1.0 / world.light_falloff_m ** 2)
+    for lp, lc in zip(world.lights_pos, world.lights_rgb, strict=True):
+        L = lp[None].astype(np.float32) - p
+        d2 = np.einsum("ij,ij->i", L, L)
+        ndl = np.einsum("ij,ij->i", n, L)
+        np.maximum(ndl, 0.0, out=ndl)
+        w = ndl / (np.sqrt(d2) * (1.0 + d2 * inv_falloff2))
+        irr += w[:, None] * (lc * world.light_norm).astype(np.float32)[None]
+    albedo *= irr
+    albedo *= np.float32(world.brightness)
+    if idx is None:
+        out = albedo
+    else:
+        out[idx] = albedo
+    return out.reshape(H, W, 3)
+
+
+def render_view(world, T_world_cam, K, width, height, *, tau, params, rng, moving, exposure_seed):
+    """Render one view; see :class:`depthbench.synthetic.sequence.Render` for the result."""
+    from depthbench.synthetic.sequence import Render
+
+    K = np.asarray(K, np.float64)
+    if K.shape != (3, 3):
+        raise ShapeError(f"K: expected shape (3, 3), got {K.shape}")
+    W, H = int(width), int(height)
+    if W < 2 or H < 2:
+        raise ShapeError(f"render size must be at least 2 x 2, got {W} x {H}")
+    buf = world.raycast(T_world_cam, K, W, H, moving=moving, tau=tau)
+    radiance = shade(world, buf, K, params)
+    gain = exposure_gain(tau, params, exposure_seed) * world.exposure
+    if params.auto_exposure > 0:
+        lum = radiance[::4, ::4].mean(axis=2)
+        level = float(np.median(lum)) * gain
+        if level > 0:
+            gain *= float(np.clip((params.exposure_target / level) ** params.auto_exposure, 0.25, 4.0))
+    if rng is not None and params.frame_gain_jitter > 0:
+        gain *= float(np.exp(rng.normal(0, params.frame_gain_jitter)))
+    img = radiance * np.float32(gain)
+    if params.vignetting > 0:
+        img *= _vignette(K, W, H, params.vignetting)[..., None]
+    sigma = params.blur_sigma_px * H / 480.0
+    if sigma > 0.05:
+        img = cv2.GaussianBlur(img, (0, 0), sigmaX=sigma, sigmaY=sigma, borderType=cv2.BORDER_REFLECT)
+    if rng is not None:
+        var = params.read_noise ** 2 + params.shot_noise * np.clip(img, 0, None)
+        img = img + np.sqrt(var) * rng.standard_normal(img.shape, dtype=np.float32)
+    img = np.clip(img, 0.0, 1.0) ** np.float32(1.0 / params.gamma)
+    image = np.round(img * 255.0).astype(np.uint8)
+    depth = np.where(np.isfinite(buf.depth_m), buf.depth_m, 0.0).astype(np.float32)
+    return Render(image=image, depth_m=depth, T_world_cam=np.asarray(T_world_cam, np.float64).copy(),
+                  moving_mask=buf.moving.copy(), gain=float(gain))
+
+
+_VIG: dict = {}
+
+
+def _vignette(K, W, H, strength):
+    key = (tuple(np.round(K.ravel(), 6)), W, H, strength)
+    v = _VIG.get(key)
+    if v is None:
+        u, vv = np.meshgrid(np.arange(W), np.arange(H))
+        x = (u - K[0, 2]) / K[0, 0]
+        y = (vv - K[1, 2]) / K[1, 1]
+        r2 = x * x + y * y
+        r2max = max(((np.array([0, W - 1]) - K[0, 2]) / K[0, 0]) ** 2) + max(
+            ((np.array([0, H - 1]) - K[1, 2]) / K[1, 1]) ** 2)
+        v = (1.0 - strength * r2 / r2max).astype(np.float32)
+        if len(_VIG) > 16:
+            _VIG.clear()
+        _VIG[key] = v
+    return v

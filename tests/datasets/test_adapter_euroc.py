@@ -1,0 +1,206 @@
+"""The EuRoC adapter end to end on synthetic ASL folders and ROS1 bags, and its bad-input errors."""
+
+from __future__ import annotations
+
+import dataclasses
+import shutil
+
+import cv2
+import numpy as np
+import pytest
+
+from depthbench.cli.main import main
+from depthbench.datasets.format import Sequence
+from depthbench.datasets.validate import validate_file
+from depthbench.synthetic.rigs import rig_for
+from depthbench.synthetic.sequence import SyntheticSequence, sequence_specs
+
+FRAMES = 5
+
+
+def _synth(tmp_path_factory, fmt):
+    out = tmp_path_factory.mktemp(fmt)
+    assert main(["synth", fmt, "--out", str(out), "--preset", "tiny", "--sequences", "V1_01_easy",
+                 "--frames", str(FRAMES), "--quiet"]) == 0
+    return out
+
+
+@pytest.fixture(scope="module")
+def asl(tmp_path_factory):
+    return _synth(tmp_path_factory, "euroc-asl")
+
+
+@pytest.fixture(scope="module")
+def bag(tmp_path_factory):
+    return _synth(tmp_path_factory, "euroc-bag")
+
+
+@pytest.fixture(scope="module")
+def truth():
+    """The world and trajectory ``synth --frames FRAMES`` wrote (its duration follows the frames)."""
+    spec = [s for s in sequence_specs("euroc", "tiny") if s.name == "V1_01_easy"][0]
+    return SyntheticSequence(dataclasses.replace(spec, duration_s=(FRAMES - 1) / spec.camera_rate_hz))
+
+
+def prepare(src, out, *extra):
+    return main(["prepare", "euroc", "--src", str(src), "--out", str(out), "--no-progress", *extra])
+
+
+@pytest.fixture(scope="module")
+def asl_h5(asl, tmp_path_factory):
+    out = tmp_path_factory.mktemp("prep")
+    assert prepare(asl, out) == 0
+    return out / "euroc" / "V1_01_easy.h5"
+
+
+def test_asl_file_validates_and_keeps_what_it_should(asl_h5):
+    assert validate_file(asl_h5) == []
+    seq = Sequence(asl_h5)
+    assert (seq.num_frames, seq.height, seq.width, seq.channels) == (FRAMES, 256, 384, 1)
+    assert seq.K[0, 0] == pytest.approx(seq.K[1, 1])  # square pixels after undistortion
+    assert seq.has_depth and seq.pose_sources == ["gt"] and seq.imu_samples > 0
+    assert seq.raw_model == "radial-tangential" and seq.raw_params["intrinsics"] == [458.654, 457.296, 367.215, 248.375]
+    np.testing.assert_allclose(seq.T_body_cam, rig_for("euroc").T_body_cam, atol=1e-9)
+
+
+def test_asl_gt_poses_match_the_truth(asl_h5, truth):
+    seq = Sequence(asl_h5)
+    expected = truth.T_world_body_at(seq.t_ns) @ rig_for("euroc").T_body_cam
+    # the 200 Hz GT estimate is slerp-interpolated at the 20 Hz image times: on the same clock grid
+    np.testing.assert_allclose(seq.poses("gt"), expected, atol=1e-6)
+    np.testing.assert_array_equal(seq.t_ns, truth.t_ns[:FRAMES])
+
+
+def test_asl_images_match_a_pinhole_render(asl_h5, truth):
+    seq = Sequence(asl_h5)
+    psnr = []
+    for i in range(seq.num_frames):
+        r = truth.render_pose(seq.poses("gt")[i], seq.K, seq.width, seq.height, int(seq.t_ns[i]), noise=False)
+        grey = cv2.cvtColor(r.image, cv2.COLOR_RGB2GRAY).astype(np.float64)
+        err = np.mean((seq.image(i)[..., 0].astype(np.float64) - grey) ** 2)
+        psnr.append(10 * np.log10(255**2 / err))
+    # distorted 752 x 480 sensor image (with noise) -> undistorted -> area-resized, vs a direct render
+    assert min(psnr) > 28.0, psnr
+
+
+def test_asl_gt_depth_from_the_point_cloud_matches_the_true_depth(asl_h5, truth):
+    seq = Sequence(asl_h5)
+    for i in range(seq.num_frames):
+        d = seq.depth_m(i)
+        r = truth.render_pose(seq.poses("gt")[i], seq.K, seq.width, seq.height, int(seq.t_ns[i]), noise=False)
+        v = (d > 0) & (r.depth_m > 0)
+        rel = np.abs(d[v] - r.depth_m[v]) / r.depth_m[v]
+        # a 20k-point cloud (tiny preset): coverage over half the image, most pixels within 5 %
+        assert v.mean() > 0.5 and np.median(rel) < 0.03 and (rel < 0.05).mean() > 0.85
+
+
+def test_asl_imu_is_kept(asl, asl_h5):
+    path = asl / "V1_01_easy" / "mav0" / "imu0" / "data.csv"
+    rows = [line.split(",") for line in path.read_text().splitlines()[1:]]
+    raw = np.array([[float(v) for v in r] for r in rows])
+    imu = Sequence(asl_h5).imu()
+    np.testing.assert_array_equal(imu.t_ns, [int(r[0]) for r in rows])
+    np.testing.assert_allclose(imu.gyro, raw[:, 1:4])
+    np.testing.assert_allclose(imu.accel, raw[:, 4:7])
+
+
+def test_bag_gives_the_same_images_and_vicon_poses(bag, asl_h5, tmp_path, capsys):
+    assert prepare(bag, tmp_path) == 0
+    out = capsys.readouterr().out
+    assert "ground truth from the Vicon topic" in out
+    path = tmp_path / "euroc" / "V1_01_easy.h5"
+    assert validate_file(path) == []
+    a, b = Sequence(asl_h5), Sequence(path)
+    np.testing.assert_array_equal(a.t_ns, b.t_ns)
+    np.testing.assert_array_equal(a.read_images(range(FRAMES)), b.read_images(range(FRAMES)))
+    # Vicon marker poses at 100 Hz x the (rounded, re-orthonormalised) published marker extrinsic
+    np.testing.assert_allclose(b.poses("gt"), a.poses("gt"), atol=1e-4)
+    assert not b.has_depth and b.imu_samples == a.imu_samples
+
+
+def test_poses_import_and_stride(asl, tmp_path, capsys):
+    vins = asl / "V1_01_easy" / "vins_result_no_loop.csv"
+    assert prepare(asl, tmp_path, "--poses", f"{vins}:vins", "--stride", "2") == 0
+    line = capsys.readouterr().out.splitlines()[0]
+    assert line.startswith("V1_01_easy: 3 frames kept, 2 dropped (2 skipped by --stride 2)")
+    seq = Sequence(tmp_path / "euroc" / "V1_01_easy.h5")
+    assert seq.pose_sources == ["gt", "vins"] and seq.pose_info("vins")["metric"] is True
+    # the simulated VIO drifts from the truth by centimetres, not metres
+    err = np.linalg.norm(seq.poses("vins")[:, :3, 3] - seq.poses("gt")[:, :3, 3], axis=1)
+    assert err.max() < 0.1
+
+
+def _bad(asl, tmp_path, edit):
+    src = tmp_path / "src"
+    shutil.copytree(asl, src)
+    edit(src / "V1_01_easy" / "mav0")
+    return src
+
+
+def _rewrite(path, fn):
+    lines = path.read_text().splitlines(keepends=True)
+    path.write_text("".join(fn(lines)))
+
+
+def _swap_rows(lines):
+    lines[2], lines[3] = lines[3], lines[2]
+    return lines
+
+
+def _nan_quaternion(lines):
+    parts = lines[5].split(",")
+    parts[4] = " nan"
+    lines[5] = ",".join(parts)
+    return lines
+
+
+def _scaled_quaternion(lines):
+    parts = lines[5].split(",")
+    parts[4:8] = [f" {2 * float(v)}" for v in parts[4:8]]
+    lines[5] = ",".join(parts)
+    return lines
+
+
+def _truncate_png(mav0):
+    png = sorted((mav0 / "cam0" / "data").glob("*.png"))[1]
+    png.write_bytes(png.read_bytes()[:200])
+
+
+CASES = [
+    ("missing csv", lambda m: (m / "cam0" / "data.csv").unlink(), "cam0/data.csv: no such file"),
+    ("header", lambda m: _rewrite(m / "cam0" / "data.csv", lambda ls: ["#time,name\n"] + ls[1:]),
+     "cam0/data.csv:1: unexpected header"),
+    ("columns", lambda m: _rewrite(m / "cam0" / "data.csv", lambda ls: ls[:2] + ["123\n"] + ls[3:]),
+     "cam0/data.csv:3: expected 2 comma-separated values, got 1"),
+    ("order", lambda m: _rewrite(m / "cam0" / "data.csv", _swap_rows), "cam0/data.csv:4: decreasing timestamp"),
+    ("duplicate", lambda m: _rewrite(m / "cam0" / "data.csv", lambda ls: ls[:3] + [ls[2]] + ls[4:]),
+     "cam0/data.csv:4: duplicate timestamp"),
+    ("nan quaternion", lambda m: _rewrite(m / "state_groundtruth_estimate0" / "data.csv", _nan_quaternion),
+     "state_groundtruth_estimate0/data.csv:6: non-finite (NaN or inf) pose values"),
+    ("non-unit quaternion", lambda m: _rewrite(m / "state_groundtruth_estimate0" / "data.csv", _scaled_quaternion),
+     "state_groundtruth_estimate0/data.csv:6: quaternion norm 2.000000 is not 1"),
+    ("truncated png", _truncate_png, "cannot decode image (missing, truncated or not an image)"),
+    ("empty", lambda m: _rewrite(m / "cam0" / "data.csv", lambda ls: ls[:1]), "empty sequence"),
+    ("sensor yaml", lambda m: (m / "cam0" / "sensor.yaml").write_text("intrinsics: [1, 2]\n"),
+     "cam0/sensor.yaml: expected resolution"),
+]
+
+
+@pytest.mark.parametrize("label,edit,message", CASES, ids=[c[0] for c in CASES])
+def test_bad_input_is_one_line_exit_2_and_no_file(asl, tmp_path, capsys, label, edit, message):
+    src = _bad(asl, tmp_path, edit)
+    out = tmp_path / "out"
+    assert prepare(src, out) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and message in err, err
+    assert not list(out.rglob("*.h5")) and not list(out.rglob("*.partial"))
+
+
+def test_truncated_bag(bag, tmp_path, capsys):
+    src = tmp_path / "V1_01_easy.bag"
+    data = (bag / "V1_01_easy" / "V1_01_easy.bag").read_bytes()
+    src.write_bytes(data[: len(data) // 2])
+    assert prepare(src, tmp_path / "out") == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and str(src) in err and "bag" in err
+    assert not list((tmp_path / "out").rglob("*.h5*"))
