@@ -4,7 +4,7 @@ VENV   ?= .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: install test demo bench lint clean
+.PHONY: install test demo demo-quick teacher bench lint clean
 
 install: $(STAMP)
 
@@ -22,6 +22,20 @@ test: install
 
 demo: install
 	$(BIN)/depthbench demo
+
+demo-quick: install
+	$(BIN)/depthbench demo --quick --out demo-quick --leaderboards demo-quick/leaderboards
+
+# Regenerate the committed release networks (about an hour each on two CPU cores; the three
+# runs are independent). The recipes are the release-* presets of pretrain-teacher.
+PRETRAINED := depthbench/methods/pretrained
+teacher: install
+	OMP_NUM_THREADS=1 $(BIN)/depthbench run pretrain-teacher --preset release-teacher \
+		--run-dir runs/pretrain/teacher --set export=$(PRETRAINED)/teacher.pt
+	OMP_NUM_THREADS=1 $(BIN)/depthbench run pretrain-teacher --preset release-student \
+		--run-dir runs/pretrain/student --set export=$(PRETRAINED)/student.pt
+	OMP_NUM_THREADS=1 $(BIN)/depthbench run pretrain-teacher --preset release-teacher-depth \
+		--run-dir runs/pretrain/teacher-depth --set export=$(PRETRAINED)/teacher-depth.pt
 
 bench: install
 	$(BIN)/python benchmarks/run_all.py

@@ -1,20 +1,162 @@
-"""``depthbench demo``: the main job on the embedded synthetic default (what ``make demo`` runs)."""
+"""``depthbench demo``: the whole mission end to end on the embedded synthetic world.
+
+1. ``depthbench synth`` writes the native datasets (EuRoC-like ASL folders V1_01_easy,
+   V1_02_medium, V2_01_easy; an OpenLORIS-like office setting; ScanNet-like .sens scenes);
+2. ``depthbench prepare`` converts them through the real adapters;
+3. the release teacher and student are used (committed, or cached; pretrained only if neither
+   exists);
+4. every method and SelfTune's ablations run with the ``cpu`` preset;
+5. ``depthbench report`` writes the tables and figures.
+
+Independent jobs run two at a time, each in its own process on one thread (on a two-core
+machine that is faster than one process on two threads). ``--quick`` runs a subset (EuRoC only,
+fewer frames, the main rows of Tables I and II).
+"""
 
 from __future__ import annotations
 
 import argparse
 
-HELP = "run the end-to-end demo on the embedded synthetic world"
+HELP = "run the end-to-end demo on the embedded synthetic world (synth, prepare, every method, report)"
 EXAMPLES = """\
-  depthbench demo --out demo-out
+  depthbench demo                       # about 20 minutes on two cores; tables in leaderboards/
+  depthbench demo --quick --out demo-quick --leaderboards demo-quick/leaderboards
 """
+
+#: (dataset, native format, sequences, split setting) of the demo.
+DATASETS = [
+    ("euroc", "euroc-asl", ["V1_01_easy", "V1_02_medium", "V2_01_easy"], "paper"),
+    ("openloris", "openloris-package", ["office1-1", "office1-2"], "OL-Office"),
+    ("scannet", "scannet-sens", ["scene0000_00", "scene0001_00"], "demo"),
+]
+#: SelfTune ablations run on EuRoC (Table II, plus the normalisation and auto-mask checks and the
+#: depth-space teacher of Table III).
+EUROC_ABLATIONS = ["full", "no-lc", "photo-only", "scratch", "norm-per-image", "no-automask", "teacher=depth"]
+BASELINES = ["teacher-median", "vi-depth-ga", "monodepth2", "sparse-completion"]
+RELEASE_NAMES = ("teacher", "student", "teacher-depth")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--out", default="demo-out", help="working folder (default: demo-out)")
+    parser.add_argument("--out", default="demo-out", help="working folder: native/, data/, runs/ (default demo-out)")
+    parser.add_argument("--leaderboards", default="leaderboards", help="where the report goes (default leaderboards)")
+    parser.add_argument("--quick", action="store_true", help="EuRoC only, fewer frames and runs (about 5 minutes)")
+    parser.add_argument("--frames", type=int, help="frames per synthetic sequence (default 120; quick 48)")
+    parser.add_argument("--jobs", type=int, default=2, help="jobs run at once (default 2)")
+
+
+def _jobs(args, out) -> list[list[tuple[str, list[str]]]]:
+    """Stages of (label, depthbench argv) jobs; the jobs of one stage are independent."""
+    frames = args.frames or (48 if args.quick else 120)
+    datasets = DATASETS[:1] if args.quick else DATASETS
+    native, data, runs = out / "native", out / "data", out / "runs"
+    synth = [(f"synth {fmt}", ["synth", fmt, "--out", str(native / name), "--preset", "demo", "--frames", str(frames),
+                                "--sequences", *seqs, "--quiet"]) for name, fmt, seqs, _ in datasets]
+    # the simulated VIO is imported as the users of real data import theirs (VINS-Mono's csv); ScanNet
+    # has no VIO: its own (GT) camera poses supervise, as in the paper
+    vio = {name: ["--poses", str(native / name / "{sequence}" / "vins_result_no_loop.csv") + ":vins"]
+           for name in ("euroc", "openloris")}
+    prepare = [(f"prepare {name}", ["prepare", name, "--src", str(native / name), "--out", str(data), "--size",
+                                    "256x384", *vio.get(name, []), "--no-progress"]) for name, _, _, _ in datasets]
+    common = ["--preset", "cpu", "--runs", str(runs), "--no-progress"]
+    method_jobs = []
+    for name, _, _, setting in datasets:
+        data_args = ["--dataset", name, "--set", f"data.root={data}", "--set", f"data.setting={setting}"]
+        if name == "scannet":
+            data_args += ["--set", "data.pose_source=gt"]
+        ablations = (["full", "no-lc", "photo-only", "scratch"] if args.quick else EUROC_ABLATIONS) \
+            if name == "euroc" else ["full"]
+        for ablation in ablations:
+            method_jobs.append((f"selftune {ablation} {name}", ["run", "selftune", "--ablation", ablation,
+                                                                  *data_args, *common]))
+        baselines = ["teacher-median", "monodepth2"] if args.quick else BASELINES
+        for method in baselines:
+            method_jobs.append((f"{method} {name}", ["run", method, *data_args, *common]))
+        if name == "euroc" and not args.quick:
+            method_jobs.append(("teacher-median teacher=depth euroc", ["run", "teacher-median", "--ablation",
+                                                                       "teacher=depth", *data_args, *common]))
+    # longest first, so the pool finishes together
+    method_jobs.sort(key=lambda j: 0 if ("selftune" in j[0] or "monodepth2" in j[0] or "sparse" in j[0]) else 1)
+    return [synth, prepare, method_jobs]
+
+
+def _missing_release() -> list[str]:
+    from depthbench.core.errors import InputError
+    from depthbench.methods.selfsup import resolve_checkpoint
+
+    missing = []
+    for name in RELEASE_NAMES:
+        try:
+            resolve_checkpoint(f"release:{name}")
+        except InputError:
+            missing.append(name)
+    return missing
+
+
+def _pretrain_missing(missing: list[str], out, jobs) -> list[tuple[str, list[str]]]:
+    from depthbench.methods.pretrain_teacher import default_cache_dir
+
+    cache = default_cache_dir() / "pretrained"
+    return [(f"pretrain {name}", ["run", "pretrain-teacher", "--preset", f"release-{name}", "--run-dir",
+                                  str(out / "pretrain" / name), "--no-progress", "--set", f"export={cache / name}.pt"])
+            for name in missing]
+
+
+def _run_stage(label: str, jobs: list[tuple[str, list[str]]], parallel: int) -> float:
+    import os
+    import subprocess
+    import sys
+    import time
+    from concurrent.futures import ThreadPoolExecutor
+
+    from depthbench.core.errors import DepthbenchError
+
+    env = dict(os.environ, OMP_NUM_THREADS="1", MKL_NUM_THREADS="1")
+    start = time.perf_counter()
+    print(f"[{label}] {len(jobs)} job(s)", flush=True)
+
+    def one(job):
+        name, argv = job
+        t0 = time.perf_counter()
+        proc = subprocess.run([sys.executable, "-m", "depthbench.cli.main", *argv], env=env,
+                              capture_output=True, text=True)
+        return name, proc, time.perf_counter() - t0
+
+    failures = []
+    with ThreadPoolExecutor(max(1, parallel)) as pool:
+        for k, (name, proc, seconds) in enumerate(pool.map(one, jobs), start=1):
+            status = "ok" if proc.returncode == 0 else f"FAILED (exit {proc.returncode})"
+            last = (proc.stdout.strip().splitlines() or [""])[-1]
+            print(f"  [{k}/{len(jobs)}] {name}: {status} in {seconds:.0f} s  {last[:110]}", flush=True)
+            if proc.returncode != 0:
+                failures.append((name, proc.stderr.strip().splitlines()[-1:] or [""]))
+    if failures:
+        name, err = failures[0]
+        raise DepthbenchError(f"demo step '{name}' failed: {err[0]}")
+    return time.perf_counter() - start
 
 
 def run(args: argparse.Namespace) -> int:
-    from depthbench.core.errors import NotBuiltError
+    import time
+    from pathlib import Path
 
-    raise NotBuiltError("the demo is not built yet")
+    out = Path(args.out)
+    start = time.perf_counter()
+    stages = _jobs(args, out)
+    timings = {}
+    missing = _missing_release()
+    if missing:
+        print(f"no release checkpoint for {', '.join(missing)}: pretraining (this takes long; 'make teacher' "
+              "regenerates the committed ones)")
+        timings["pretrain"] = _run_stage("pretrain", _pretrain_missing(missing, out, args.jobs), args.jobs)
+    for label, jobs in zip(("synth", "prepare", "methods"), stages):
+        timings[label] = _run_stage(label, jobs, args.jobs)
+    from depthbench.cli.main import main as cli_main
+
+    t0 = time.perf_counter()
+    code = cli_main(["report", "--runs", str(out / "runs"), "--out", args.leaderboards])
+    timings["report"] = time.perf_counter() - t0
+    total = time.perf_counter() - start
+    print("demo timings: " + ", ".join(f"{k} {v / 60:.1f} min" for k, v in timings.items()))
+    print(f"demo total: {total / 60:.1f} min on {__import__('os').cpu_count()} cores; tables and figures in "
+          f"{args.leaderboards}/")
+    return code

@@ -9,6 +9,7 @@ EXAMPLES = """\
   depthbench prepare euroc                       # where to get EuRoC and the layout expected
   depthbench prepare euroc --src /data/euroc --out data --sequences V1_01_easy V2_01_easy
   depthbench prepare euroc --src /data/euroc/V1_01_easy --poses vins_result_no_loop.csv:vins
+  depthbench prepare euroc --src /data/euroc --poses '/data/vins/{sequence}.csv:vins'
   depthbench prepare scannet --src /data/scannet/scans --out data --stride 10
   depthbench prepare synthetic --out data --preset demo
 """
@@ -21,7 +22,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--sequences", nargs="+", help="only these sequences")
     parser.add_argument("--size", help="stored image size HxW (default: the adapter's, e.g. 256x384 for EuRoC)")
     parser.add_argument("--poses", action="append", default=[], metavar="FILE[:NAME]",
-                        help="import a trajectory (TUM, EuRoC CSV, VINS-Mono csv) as /poses/NAME; repeatable")
+                        help="import a trajectory (TUM, EuRoC CSV, VINS-Mono csv) as /poses/NAME; '{sequence}' in FILE "
+                             "becomes each sequence's name; repeatable")
     parser.add_argument("--stride", type=int, default=1, help="keep every N-th frame")
     parser.add_argument("--workers", type=int, default=1, help="processes decoding frames (default 1)")
     parser.add_argument("--scale", type=float, help="metric scale for up-to-scale reconstructions (colmap)")

@@ -30,6 +30,15 @@ class InputError(DepthbenchError):
             where = f"{where}:{line}"
         super().__init__(f"{where}: {message}" if where else message)
 
+    def __reduce__(self):
+        # rebuild from the constructor's arguments, so the error crosses process boundaries
+        # (DataLoader and conversion workers) intact
+        return (_rebuild_input_error, (type(self), self.path, self.detail, self.line))
+
+
+def _rebuild_input_error(cls, path, detail, line):
+    return cls(path, detail, line=line)
+
 
 class FormatError(InputError):
     """A depthbench HDF5 sequence file violates the format (docs/format.md)."""

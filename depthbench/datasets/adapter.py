@@ -65,7 +65,8 @@ class PrepareOptions:
             (adapters may set their own default, e.g. EuRoC 256x384 as the paper).
         stride: keep every ``stride``-th frame.
         poses: ``FILE[:NAME]`` trajectory imports (TUM / EuRoC / VINS-Mono / ADVIO CSV), each
-            stored as ``/poses/NAME`` (default name ``imported``), metric.
+            stored as ``/poses/NAME`` (default name ``imported``), metric; ``{sequence}`` in FILE
+            is replaced by each sequence's name (one file per sequence).
         workers: processes decoding and undistorting frames (1 = in this process).
         sequences: names to convert (None: every sequence found).
         scale: metric scale factor for up-to-scale sources (COLMAP).
@@ -301,7 +302,7 @@ def convert(adapter: Adapter, source: SourceSequence, out_root: Path, options: P
         keep[:: options.stride] = True
         _keep(native, keep, f"skipped by --stride {options.stride}")
     for arg in options.poses:
-        path, name = _parse_pose_arg(arg)
+        path, name = _parse_pose_arg(arg.replace("{sequence}", native.name))
         traj = read_trajectory(path)
         T, valid = poses_at_times(traj, native.t_ns, native.T_body_cam)
         native.poses[name] = PoseSource(T, valid, True, f"imported from {path.name} ({traj.format} format), "

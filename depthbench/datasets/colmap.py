@@ -38,6 +38,7 @@ from depthbench.datasets.adapter import (
     PrepareOptions,
     SourceSequence,
 )
+from depthbench.datasets.scannet import jpeg_is_complete
 from depthbench.geometry.cameras import camera_from_colmap
 
 __all__ = ["ColmapAdapter", "ColmapImages", "ColmapPoints", "times_from_names", "FALLBACK_RATE_HZ",
@@ -135,7 +136,7 @@ class ColmapImages:
             data = Path(ref.path).read_bytes()
         except FileNotFoundError:
             raise InputError(ref.path, f"no such file (image {ref.index} of the COLMAP model)") from None
-        if data[:2] == b"\xff\xd8" and b"\xff\xd9" not in data[-64:]:
+        if not jpeg_is_complete(data):
             raise InputError(ref.path, f"frame {ref.index}: truncated JPEG (no end-of-image marker)")
         flag = cv2.IMREAD_GRAYSCALE if self.channels == 1 else cv2.IMREAD_COLOR
         image = cv2.imdecode(np.frombuffer(data, dtype=np.uint8), flag)
@@ -201,8 +202,11 @@ class ColmapAdapter(Adapter):
 
     def discover(self, src: Path) -> list[SourceSequence]:
         src = Path(src)
-        if _is_model(src):  # the model folder itself: the images are beside sparse/
-            project = src.parent.parent if src.parent.name == "sparse" else src.parent
+        if _is_model(src):  # the model folder itself: the images are beside sparse/ (or beside the model)
+            if (src / "images").is_dir():
+                project = src
+            else:
+                project = src.parent.parent if src.parent.name == "sparse" else src.parent
             return [SourceSequence(project.name, project, "model", {"model": src, "images": project / "images"})]
         found = _project_sources(src)
         if not found and src.is_dir():
@@ -228,6 +232,9 @@ class ColmapAdapter(Adapter):
 
         images = list(rec.images.values())
         registered = [im for im in images if im.has_pose]
+        if not registered:
+            raise InputError(model_dir, f"empty sequence: the COLMAP model has no registered image "
+                                        f"({len(images)} unregistered)")
         camera, camera_note = self._camera(rec, registered, model_dir)
         try:
             raw_camera = camera_from_colmap(camera.model_name, camera.width, camera.height, camera.params)
@@ -296,9 +303,7 @@ class ColmapAdapter(Adapter):
     @staticmethod
     def _camera(rec, registered, model_dir: Path):
         """The model's one camera (several identical ones are accepted), and a note or ''."""
-        used = sorted({im.camera_id for im in registered}) or sorted(rec.cameras)
-        if not used:
-            raise InputError(model_dir, "the COLMAP model has no camera")
+        used = sorted({im.camera_id for im in registered})
         cams = [rec.cameras[c] for c in used]
         first = cams[0]
         key = (first.model_name, first.width, first.height, tuple(first.params))

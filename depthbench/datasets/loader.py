@@ -2,13 +2,15 @@
 
 Each item is a dict of tensors (the keys and shapes are the contract every method relies on)::
 
-    "images"          (S, C, H, W) float32 in [0, 1], frames i + offsets (C = 1 or 3)
+    "images"          (S, 3, H, W) float32 in [0, 1], frames i + offsets (grey replicated to 3
+                      channels, so every network sees RGB; ``rgb=False`` keeps the stored C)
     "K"               (3, 3) float32 pixels
     "T_world_cam"     (S, 4, 4) float32, poses of ``pose_source`` (absent if pose_source is None)
     "depth_m"         (1, H, W) float32 GT depth of the target, 0 = invalid (only if with_depth)
     "sparse_depth_m"  (1, H, W) float32 sparse depths splatted to their nearest pixel, 0 = none
                       (only if sparse_source is given)
     "index"           () int64 target frame index;  "sequence_id" () int64 position in ``paths``
+    "grey"            () bool, the stored images are grey (replicated to RGB in "images")
 
 S = len(offsets) and position ``ref`` (where offsets == 0) is the target frame. With ``size``,
 images are resized (area averaging), K follows (pixel-centre convention), depth is resized by
@@ -65,6 +67,7 @@ class SnippetDataset(Dataset):
         size: (height, width) to resize to, or None for the stored size.
         candidates: per-file target frames (a list of index arrays, one per path) instead of
             ``split``.
+        rgb: replicate grey images to three channels.
     """
 
     def __init__(
@@ -78,7 +81,9 @@ class SnippetDataset(Dataset):
         with_depth: bool = False,
         size: tuple[int, int] | None = None,
         candidates: TypingSequence[np.ndarray] | None = None,
+        rgb: bool = True,
     ):
+        self.rgb = rgb
         self.sequences = [p if isinstance(p, Sequence) else Sequence(p) for p in paths]
         self.size = None if size is None else (int(size[0]), int(size[1]))
         self.offsets = tuple(int(o) for o in offsets)
@@ -115,11 +120,15 @@ class SnippetDataset(Dataset):
                 uv = (uv + 0.5) * np.array([nw / w, nh / h], np.float32) - 0.5
             h, w = nh, nw
         images = torch.from_numpy(np.ascontiguousarray(images_np)).permute(0, 3, 1, 2).float().div_(255.0)
+        grey = images.shape[1] == 1
+        if self.rgb and grey:
+            images = images.expand(-1, 3, -1, -1).contiguous()
         out = {
             "images": images,
             "K": torch.from_numpy(K).float(),
             "index": torch.tensor(i, dtype=torch.int64),
             "sequence_id": torch.tensor(sid, dtype=torch.int64),
+            "grey": torch.tensor(grey),
         }
         if snip.T_world_cam is not None:
             out["T_world_cam"] = torch.from_numpy(snip.T_world_cam).float()

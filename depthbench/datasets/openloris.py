@@ -57,7 +57,7 @@ __all__ = [
     "load_openloris_frame",
 ]
 
-#: Colour and aligned-depth frames further apart than this are not paired (10 ms: well under half
+#: Colour and aligned-depth frames further apart than this are not paired (10 ms: under a third of
 #: the 33 ms frame period, so a depth frame can never pair with the neighbour of its colour frame).
 PAIR_TOLERANCE_NS = 10_000_000
 #: Metres per unit of the 16-bit depth images (millimetres).
@@ -114,7 +114,8 @@ def _times(rows, path: Path) -> np.ndarray:
         try:
             float(first[0])
         except ValueError:
-            raise InputError(path, f"unexpected header {' '.join(first)[:60]!r} (expected rows starting with "
+            text = path.read_text(encoding="utf-8").splitlines()[first_number - 1].strip()
+            raise InputError(path, f"unexpected header {text[:60]!r} (expected rows starting with "
                                    "a time in seconds; a header line must start with '#')",
                              line=first_number) from None
     t = np.array([parse_time_ns(f[0], "s", path, n) for n, f in rows], dtype=np.int64)

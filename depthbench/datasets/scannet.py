@@ -8,7 +8,7 @@ differs from the depth resolution); ``/poses/gt`` = ScanNet's ``camera_to_world`
 camera's pose from BundleFusion, rotation re-orthonormalised); the sparse source
 ``gt-sample-100`` (:data:`GT_SAMPLE_COUNT` valid GT pixels per frame, drawn with a seed made of
 :data:`GT_SAMPLE_SEED` and the frame's index in the scan); and the root attribute
-``scannet_split`` (train / val / test) from the official split lists. Frames whose pose is not
+``split_settings`` (e.g. ``official/val``: the packaged split settings that list the scene). Frames whose pose is not
 finite (lost tracking) are dropped and counted. The ``.sens`` IMU trailer is not read.
 
 ``.sens`` files are never held in memory: :func:`index_sens` reads the header and then each
@@ -51,7 +51,8 @@ __all__ = [
     "GT_SAMPLE_COUNT",
     "GT_SAMPLE_SEED",
     "FALLBACK_RATE_HZ",
-    "official_split_of",
+    "split_settings_of",
+    "jpeg_is_complete",
 ]
 
 SENS_VERSION = 4
@@ -75,12 +76,12 @@ _EXPORT_CPP = re.compile(r"^frame-(\d+)\.color\.(jpg|jpeg|png)$", re.IGNORECASE)
 HELP = """\
 ScanNet v2: http://www.scan-net.org (request access; download-scannet.py --type .sens)
   SRC/scans/scene0000_00/scene0000_00.sens   (SRC may also be scans/, one scene folder or one .sens)
-  SRC/Tasks/Benchmark/scannetv2_{train,val,test}.txt   (optional: the official split lists)
 or exported folders (SensReader/python/reader.py --export_color_images --export_depth_images
 --export_poses --export_intrinsics):
   SRC/scene0000_00/{color/<i>.jpg, depth/<i>.png, pose/<i>.txt, intrinsic/intrinsic_{color,depth}.txt}
 or the C++ exporter's frame-%06d.color.jpg, frame-%06d.depth.pgm, frame-%06d.pose.txt and _info.txt.
-The paper keeps every 10th frame: --stride 10. Split settings: scannet/official (the benchmark lists)."""
+The paper keeps every 10th frame: --stride 10. Split settings: scannet/official (the benchmark's
+scannetv2_{train,val,test}.txt lists) and scannet/demo."""
 
 
 # -- the .sens stream ------------------------------------------------------------------------------
@@ -213,6 +214,32 @@ def index_sens(path: Path, header: SensHeader) -> SensIndex:
 # -- decoding one frame ---------------------------------------------------------------------------
 
 
+def jpeg_is_complete(data: bytes) -> bool:
+    """True unless ``data`` is a JPEG cut short: its segments must reach a start-of-scan marker and
+    an end-of-image marker must follow it.
+
+    OpenCV decodes some truncated JPEGs into partly grey images without an error, hence this check.
+    Segments before the scan (EXIF thumbnails with their own markers) are skipped by their lengths;
+    data appended after the end-of-image marker (e.g. motion photos) is allowed. Not a JPEG: True.
+    """
+    if data[:2] != b"\xff\xd8":
+        return True
+    pos, n = 2, len(data)
+    while pos + 4 <= n:
+        if data[pos] != 0xFF:
+            return True  # not a well-formed marker sequence: leave the verdict to the decoder
+        marker = data[pos + 1]
+        if marker == 0xFF:  # fill byte
+            pos += 1
+        elif marker == 0xDA:  # start of scan: entropy-coded data, then EOI (0xFF 0xD9 cannot occur inside)
+            return data.find(b"\xff\xd9", pos + 2) >= 0
+        elif marker == 0x01 or 0xD0 <= marker <= 0xD7:
+            pos += 2
+        else:
+            pos += 2 + int.from_bytes(data[pos + 2: pos + 4], "big")
+    return False
+
+
 def _decode_colour(data: bytes, hw: tuple[int, int], compression: str, where, frame: int) -> np.ndarray:
     """Compressed colour bytes -> (H, W, 3) uint8 RGB; InputError naming ``where`` and the frame."""
     if compression == "raw":
@@ -220,8 +247,7 @@ def _decode_colour(data: bytes, hw: tuple[int, int], compression: str, where, fr
             raise InputError(where, f"frame {frame}: raw colour has {len(data)} bytes, expected "
                                     f"{hw[0] * hw[1] * 3} for {hw[1]}x{hw[0]} RGB")
         return np.frombuffer(data, dtype=np.uint8).reshape(hw[0], hw[1], 3).copy()
-    if data[:2] == b"\xff\xd8" and b"\xff\xd9" not in data[-64:]:
-        # OpenCV may decode a JPEG cut short as a partly grey image: require the end-of-image marker
+    if not jpeg_is_complete(data):
         raise InputError(where, f"frame {frame}: truncated JPEG (no end-of-image marker)")
     image = cv2.imdecode(np.frombuffer(data, dtype=np.uint8), cv2.IMREAD_COLOR)
     if image is None:
@@ -357,28 +383,17 @@ class GtSample:
 # -- splits ------------------------------------------------------------------------------------
 
 
-def official_split_of(name: str, source_path: Path) -> tuple[str | None, str]:
-    """The official split (train / val / test) of a scene and where it was found.
-
-    Looks for ``Tasks/Benchmark/scannetv2_<part>.txt`` in the folders above the scan (the data
-    root of a ScanNet download), then in the packaged ``scannet/official`` split setting.
-    Returns (part or None, description of the source).
-    """
-    for folder in list(Path(source_path).resolve().parents)[:4]:
-        bench = folder / "Tasks" / "Benchmark"
-        if not bench.is_dir():
-            continue
-        for part in ("train", "val", "test"):
-            f = bench / f"scannetv2_{part}.txt"
-            if f.is_file() and name in f.read_text(encoding="utf-8", errors="replace").split():
-                return part, str(f)
+def split_settings_of(name: str) -> str:
+    """The packaged split settings that use scene ``name``, e.g. ``"demo/train,official/train"``
+    (empty if none), as ``<setting>/<part>`` joined by commas."""
     from depthbench.datasets.splits import load_split, settings
 
-    if "official" in settings("scannet"):
-        for part, names in load_split("scannet", "official").items():
+    out = []
+    for setting in settings("scannet"):
+        for part, names in load_split("scannet", setting).items():
             if name in names:
-                return part, "the packaged split setting scannet/official"
-    return None, ""
+                out.append(f"{setting}/{part}")
+    return ",".join(out)
 
 
 # -- helpers ---------------------------------------------------------------------------------------
@@ -419,7 +434,8 @@ def _rigid_poses(c2w: np.ndarray, frames: np.ndarray, where) -> np.ndarray:
     return out
 
 
-def _times_from(t_us: np.ndarray) -> tuple[np.ndarray | None, str]:
+def _times_from(t_us: np.ndarray, indices: np.ndarray) -> tuple[np.ndarray | None, str]:
+    """Microsecond timestamps of the frames ``indices`` -> (t_ns, "") or (None, what is wrong)."""
     if t_us.size == 0:
         return np.zeros(0, np.int64), ""
     if not np.any(t_us):
@@ -427,7 +443,7 @@ def _times_from(t_us: np.ndarray) -> tuple[np.ndarray | None, str]:
     t = t_us.astype(np.int64)
     bad = np.flatnonzero(np.diff(t) <= 0)
     if bad.size:
-        return None, f"not increasing at frame {int(bad[0]) + 1}"
+        return None, f"not increasing at frame {int(indices[bad[0] + 1])}"
     return t * 1000, ""
 
 
@@ -464,6 +480,7 @@ class _Frames(NamedTuple):
     depth_hw: tuple[int, int]
     depth_shift: float
     raw: dict
+    header: SensHeader | None = None
 
 
 class ScanNetAdapter(Adapter):
@@ -503,7 +520,7 @@ class ScanNetAdapter(Adapter):
         K = resize_intrinsics(frames.K_color, frames.color_hw, target_hw)
         camera = PinholeCamera(target_hw[1], target_hw[0], K[0, 0], K[1, 1], K[0, 2], K[1, 2])
         if source.kind == "sens":
-            loader = SensFrames(source.path, read_sens_header(source.path), target_hw)
+            loader = SensFrames(source.path, frames.header, target_hw)
         else:
             loader = ExportFrames(frames.color_hw, frames.depth_hw, frames.depth_shift, target_hw)
         native = NativeSequence(
@@ -519,7 +536,7 @@ class ScanNetAdapter(Adapter):
         indices = frames.indices[keep]
         t_ns, problems = None, []
         for stream, t_us in frames.t_us.items():
-            t_ns, why = _times_from(t_us[keep])
+            t_ns, why = _times_from(t_us[keep], indices)
             if t_ns is not None:
                 if problems:
                     native.notes.append(f"timestamps: {'; '.join(problems)}; {stream} timestamps used")
@@ -535,10 +552,9 @@ class ScanNetAdapter(Adapter):
         native.poses["gt"] = PoseSource(T, np.ones(len(T), dtype=bool), True,
                                         "ScanNet camera_to_world (BundleFusion, depth camera frame), "
                                         "rotation re-orthonormalised")
-        part, where = official_split_of(source.name, source.path)
-        if part is not None:
-            native.attrs["scannet_split"] = part
-            native.notes.append(f"official split: {part} (from {where})")
+        settings = split_settings_of(source.name)
+        if settings:
+            native.attrs["split_settings"] = settings
         if frames.color_hw != target_hw:
             native.notes.append(f"colour {frames.color_hw[1]}x{frames.color_hw[0]} resized to "
                                 f"{target_hw[1]}x{target_hw[0]}, K = colour intrinsics resized")
@@ -567,7 +583,7 @@ class ScanNetAdapter(Adapter):
         _check_intrinsic(header.intrinsic_depth, path, "intrinsic_depth")
         t_us = {"colour": index.t_color_us, "depth": index.t_depth_us}
         return _Frames(np.arange(header.num_frames), refs, index.camera_to_world, t_us, K, header.color_hw,
-                       header.depth_hw, header.depth_shift, raw)
+                       header.depth_hw, header.depth_shift, raw, header)
 
     def _export_frames(self, folder: Path, options: PrepareOptions) -> _Frames:
         color_dir, depth_dir, pose_dir = folder / "color", folder / "depth", folder / "pose"

@@ -40,6 +40,9 @@ class DataConfig:
         size: (height, width) the method works at (images resized on load), or () for the stored size.
         eval_stride: evaluate every N-th test frame.
         max_train_frames: cap on training snippets (0 = all), for quick presets.
+        frame_step: source frames of a training snippet are t − k and t + k with k = frame_step
+            (1 = adjacent frames, as the paper). At low working resolution the parallax between
+            adjacent frames is sub-pixel and carries almost no scale signal; a larger k restores it.
     """
 
     root: str = "data"
@@ -52,12 +55,15 @@ class DataConfig:
     size: tuple[int, ...] = ()
     eval_stride: int = 1
     max_train_frames: int = 0
+    frame_step: int = 1
 
     def __post_init__(self):
         if self.size and (len(self.size) != 2 or min(self.size) <= 0):
             raise ValueError(f"data.size must be [height, width], got {list(self.size)}")
         if self.eval_stride < 1:
             raise ValueError(f"data.eval_stride must be >= 1, got {self.eval_stride}")
+        if self.frame_step < 1:
+            raise ValueError(f"data.frame_step must be >= 1, got {self.frame_step}")
 
     @property
     def resize(self) -> tuple[int, int] | None:
@@ -135,11 +141,11 @@ def resolve_data(cfg: DataConfig, *, need_train: bool = True, need_poses: bool =
     return ResolvedData(setting, train, test, [str(s) for s in skipped], pose, sparse)
 
 
-def training_set(data: ResolvedData, cfg: DataConfig, *, offsets: tuple[int, ...] = (-1, 0, 1),
-                 with_sparse: bool = False):
-    """The snippets every self-supervised method trains on: the train sequences at ``cfg.size``
-    with the chosen pose source (and sparse source), capped to ``cfg.max_train_frames`` snippets
-    spread evenly over the set."""
+def training_set(data: ResolvedData, cfg: DataConfig, *, with_sparse: bool = False):
+    """The snippets every self-supervised method trains on: frames (t − k, t, t + k) with
+    k = ``cfg.frame_step`` of the train sequences at ``cfg.size``, with the chosen pose source
+    (and sparse source), capped to ``cfg.max_train_frames`` snippets spread evenly over the set."""
+    offsets = (-cfg.frame_step, 0, cfg.frame_step)
     import numpy as np
 
     from depthbench.datasets.loader import SnippetDataset

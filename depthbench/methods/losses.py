@@ -64,6 +64,13 @@ def disp_to_depth(sigma: Tensor, min_depth_m: float, max_depth_m: float) -> tupl
     return disp, 1.0 / disp
 
 
+def _box3(x: Tensor) -> Tensor:
+    """3 x 3 mean of every interior pixel of (B, C, H + 2, W + 2) -> (B, C, H, W): the same numbers
+    as ``avg_pool2d(x, 3, 1)``, as separable sums of shifted views (several times faster on CPU)."""
+    rows = x[..., :-2, :] + x[..., 1:-1, :] + x[..., 2:, :]
+    return (rows[..., :-2] + rows[..., 1:-1] + rows[..., 2:]) / 9.0
+
+
 def ssim_loss_map(x: Tensor, y: Tensor) -> Tensor:
     """(1 - SSIM) / 2 per pixel and channel, clamped to [0, 1].
 
@@ -75,13 +82,13 @@ def ssim_loss_map(x: Tensor, y: Tensor) -> Tensor:
         (B, C, H, W).
     """
     c1, c2 = 0.01**2, 0.03**2
-    x = F.pad(x, (1, 1, 1, 1), mode="reflect")
-    y = F.pad(y, (1, 1, 1, 1), mode="reflect")
-    mu_x = F.avg_pool2d(x, 3, 1)
-    mu_y = F.avg_pool2d(y, 3, 1)
-    sigma_x = F.avg_pool2d(x * x, 3, 1) - mu_x * mu_x
-    sigma_y = F.avg_pool2d(y * y, 3, 1) - mu_y * mu_y
-    sigma_xy = F.avg_pool2d(x * y, 3, 1) - mu_x * mu_y
+    C = x.shape[1]
+    # the five local means in one pooling call (the pooling dominates the cost of the loss)
+    stack = F.pad(torch.cat([x, y, x * x, y * y, x * y], dim=1), (1, 1, 1, 1), mode="reflect")
+    mu_x, mu_y, xx, yy, xy = _box3(stack).split(C, dim=1)
+    sigma_x = xx - mu_x * mu_x
+    sigma_y = yy - mu_y * mu_y
+    sigma_xy = xy - mu_x * mu_y
     num = (2 * mu_x * mu_y + c1) * (2 * sigma_xy + c2)
     den = (mu_x * mu_x + mu_y * mu_y + c1) * (sigma_x + sigma_y + c2)
     return torch.clamp((1 - num / den) / 2, 0, 1)

@@ -19,7 +19,7 @@ import torch.nn.functional as F
 
 from depthbench.methods.data import DataConfig, resolve_data, training_set
 from depthbench.methods.losses import disp_to_depth, edge_aware_smoothness
-from depthbench.methods.selfsup import photometric_terms, relative_poses, resize_images
+from depthbench.methods.selfsup import is_grey, photometric_terms, relative_poses, resize_images
 from depthbench.methods.training import LoopConfig
 
 __all__ = ["Monodepth2", "Monodepth2Config"]
@@ -67,7 +67,7 @@ class _Monodepth2Task:
             up = F.interpolate(disp, size=(H, W), mode="bilinear", align_corners=False)
             _, depth = disp_to_depth(up, cfg.min_depth_m, cfg.max_depth_m)
             photo.append(photometric_terms(images, self.ref, depth, T_src_tgt, batch["K"], automask=cfg.automask,
-                                           alpha=cfg.alpha).loss)
+                                           alpha=cfg.alpha, grey=is_grey(batch)).loss)
             smooth.append(edge_aware_smoothness(disp, resize_images(target, tuple(disp.shape[-2:]))) / 2**s)
         out = {"photo": torch.stack(photo).mean(), "smooth": torch.stack(smooth).mean()}
         out["loss"] = out["photo"] + cfg.w_sm * out["smooth"]

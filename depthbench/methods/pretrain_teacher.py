@@ -104,6 +104,8 @@ class PretrainConfig:
         data, augment, loop: see their classes.
         cache_dir: where rendered frames are cached ("" = :func:`default_cache_dir`).
         half: store the checkpoint in float16.
+        export: also copy the network to this ``.pt`` path, with its record beside it as ``.json``
+            (``make teacher`` exports into ``depthbench/methods/pretrained/``).
     """
 
     network: str = "teacher_large"
@@ -116,6 +118,7 @@ class PretrainConfig:
                                                                 lr_step_epochs=7, lr_gamma=0.3))
     cache_dir: str = ""
     half: bool = True
+    export: str = ""
 
     def __post_init__(self):
         if self.space not in ("inverse", "depth"):
@@ -254,7 +257,10 @@ class _PretrainTask:
         target = torch.where(valid, 1.0 / torch.where(valid, depth, torch.ones_like(depth)), torch.zeros_like(depth)) \
             if self.space == "inverse" else depth
         loss = ssi_distillation_loss(pred, target, valid)
-        return {"loss": loss, "ssi": loss}
+        # a network whose output went constant (e.g. a dead output ReLU) gets no gradient from a
+        # scale-and-shift-invariant loss: log the spread so that it shows in the curves
+        spread = pred.detach().flatten(1).std(dim=1).mean()
+        return {"loss": loss, "ssi": loss, "pred_std": spread}
 
 
 @torch.no_grad()
@@ -339,4 +345,21 @@ class PretrainTeacher:
             "checkpoint": ckpt.name,
         }
         write_text_atomic(run_dir / "teacher.json", json.dumps(record, indent=2) + "\n")
-        return record
+        if config.export:
+            export_checkpoint(run_dir, Path(config.export))
+        q = quality
+        key = "lsq-inv" if config.space == "inverse" else "median"
+        return record | {"headline": f"zero-shot on {len(held_im)} held-out frames: {key} AbsRel "
+                                     f"{q[key + '/abs_rel']:.3f}, delta1 {q[key + '/a1']:.3f}"}
+
+
+def export_checkpoint(run_dir: Path, target: Path) -> None:
+    """Copy a pretraining run's ``network.pt`` to ``target`` and its record to ``target`` .json."""
+    import shutil
+
+    target.parent.mkdir(parents=True, exist_ok=True)
+    record = json.loads((Path(run_dir) / "teacher.json").read_text())
+    record["checkpoint"] = target.name
+    with atomic_path(target) as tmp:
+        shutil.copyfile(Path(run_dir) / "network.pt", tmp)
+    write_text_atomic(target.with_suffix(".json"), json.dumps(record, indent=2) + "\n")

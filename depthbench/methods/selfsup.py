@@ -21,6 +21,7 @@ from depthbench.geometry.transforms import inverse_warp, invert_pose, warp_depth
 from depthbench.methods.losses import ReprojectionResult, disp_to_depth, min_reprojection_loss, scale_consistency_loss
 
 __all__ = [
+    "is_grey",
     "MetricHead",
     "relative_poses",
     "photometric_terms",
@@ -69,6 +70,12 @@ def resize_images(x: Tensor, size: tuple[int, int]) -> Tensor:
     if tuple(x.shape[-2:]) == tuple(size):
         return x
     return F.interpolate(x, size=tuple(size), mode="bilinear", align_corners=False, antialias=True)
+
+
+def is_grey(batch: dict) -> bool:
+    """True when every image of the batch is a grey image replicated to three channels."""
+    flag = batch.get("grey")
+    return bool(flag.all()) if flag is not None else False
 
 
 class MetricHead(nn.Module):
@@ -132,7 +139,7 @@ def relative_poses(T_world_cam: Tensor, ref: int) -> list[Tensor]:
 
 
 def photometric_terms(images: Tensor, ref: int, depth_t: Tensor, T_src_tgt: list[Tensor], K: Tensor, *,
-                      automask: bool = True, alpha: float = 0.85) -> ReprojectionResult:
+                      automask: bool = True, alpha: float = 0.85, grey: bool = False) -> ReprojectionResult:
     """Minimum reprojection error of the target over its source frames (monodepth2's L_photo).
 
     Args:
@@ -141,7 +148,11 @@ def photometric_terms(images: Tensor, ref: int, depth_t: Tensor, T_src_tgt: list
         depth_t: (B, 1, H, W) predicted target depth, metres.
         T_src_tgt: S - 1 (B, 4, 4) poses from :func:`relative_poses`.
         K: (B, 3, 3) intrinsics for H x W.
+        grey: the channels are copies of one grey channel (``SnippetDataset``'s ``"grey"`` flag):
+            the error is computed on one of them, the same value three times faster.
     """
+    if grey:
+        images = images[:, :, :1]  # grey replicated to RGB: one channel carries all of it
     target = images[:, ref]
     sources = [images[:, j] for j in range(images.shape[1]) if j != ref]
     warped, valid = [], []

@@ -38,6 +38,7 @@ from depthbench.methods.losses import edge_aware_smoothness, ssi_distillation_lo
 from depthbench.methods.selfsup import (
     MetricHead,
     consistency_term,
+    is_grey,
     load_network,
     photometric_terms,
     relative_poses,
@@ -183,7 +184,8 @@ class _SelfTuneTask:
             d_tilde, disp, depth = (x.reshape(B, S, 1, H, W) for x in (d_tilde, disp, depth))
             depth_src = [depth[:, j] for j in range(S) if j != ref]
             d_tilde, disp, depth = d_tilde[:, ref], disp[:, ref], depth[:, ref]
-        reproj = photometric_terms(images, ref, depth, T_src_tgt, K, automask=lw.automask, alpha=lw.alpha)
+        reproj = photometric_terms(images, ref, depth, T_src_tgt, K, automask=lw.automask, alpha=lw.alpha,
+                                    grey=is_grey(batch))
         out = {"photo": reproj.loss}
         total = lw.w_photo * reproj.loss
         if warm:

@@ -22,7 +22,7 @@ from torch import nn
 
 from depthbench.methods.data import DataConfig, resolve_data, training_set
 from depthbench.methods.losses import disp_to_depth, edge_aware_smoothness, masked_mean
-from depthbench.methods.selfsup import photometric_terms, relative_poses
+from depthbench.methods.selfsup import is_grey, photometric_terms, relative_poses
 from depthbench.methods.training import LoopConfig
 
 __all__ = ["SparseCompletion", "CompletionConfig", "CompletionNet", "SparseConv"]
@@ -124,7 +124,7 @@ class _CompletionTask:
         disp = self.nets["network"](target, sparse)
         _, depth = disp_to_depth(disp, cfg.min_depth_m, cfg.max_depth_m)
         reproj = photometric_terms(images, 1, depth, relative_poses(batch["T_world_cam"], 1), batch["K"],
-                                   automask=cfg.automask)
+                                   automask=cfg.automask, grey=is_grey(batch))
         has = sparse > 0
         rel = torch.where(has, (depth - sparse).abs() / torch.where(has, sparse, torch.ones_like(sparse)),
                           torch.zeros_like(depth))

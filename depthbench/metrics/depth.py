@@ -337,7 +337,9 @@ def depth_metrics(pred: torch.Tensor, gt: torch.Tensor, protocol: EvalProtocol, 
         if s_col is not None:
             pc = pc * s_col
         if protocol.clip_pred:
-            pc = pc.clamp(lo, hi)
+            # a degenerate prediction (NaN, e.g. 0 x inf from a zero median ratio) counts as the
+            # farthest allowed depth: scored as badly wrong, never as missing
+            pc = torch.nan_to_num(pc.clamp(lo, hi), nan=hi)
         # Masks as 0/1 floats (comparisons written into float tensors are several times faster
         # than bool tensors on CPU). GT NaN/inf are zeroed first so that they mask cleanly.
         gc = torch.nan_to_num(gc, nan=0.0, posinf=0.0, neginf=0.0)
@@ -350,7 +352,7 @@ def depth_metrics(pred: torch.Tensor, gt: torch.Tensor, protocol: EvalProtocol, 
         # is exactly 0 there, and the one count each adds below (ratio 1 < threshold) is subtracted.
         om = 1.0 - m
         gc = torch.addcmul(om, gc, m)
-        pc = torch.addcmul(om, pc, m)
+        pc = torch.where(m > 0, pc, om)  # not addcmul: NaN x 0 would leak NaN into invalid pixels
         d = gc - pc
         ad = d.abs()
         rg = gc.reciprocal()

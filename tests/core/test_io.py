@@ -41,3 +41,13 @@ def test_atomic_dir(tmp_path):
 def test_write_text_atomic(tmp_path):
     write_text_atomic(tmp_path / "x.txt", "abc")
     assert (tmp_path / "x.txt").read_text() == "abc"
+
+
+def test_input_errors_survive_pickling():
+    import pickle
+
+    from depthbench.core.errors import FormatError, InputError
+
+    for err in (InputError("a/b.csv", "bad header", line=3), FormatError("x.h5", "missing /camera/K")):
+        back = pickle.loads(pickle.dumps(err))
+        assert type(back) is type(err) and str(back) == str(err) and back.line == err.line

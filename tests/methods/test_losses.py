@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+
 import pytest
 import torch
 
@@ -152,3 +154,31 @@ def test_bad_mode(bad):
     z = torch.ones(1, 1, 2, 2)
     with pytest.raises(Exception, match="mode must be"):
         scale_consistency_loss(z, z, z.bool(), mode=bad)
+
+
+def test_box_mean_equals_avg_pool():
+    from depthbench.methods.losses import _box3
+
+    x = rand(2, 3, 9, 11, seed=11)
+    torch.testing.assert_close(_box3(x), torch.nn.functional.avg_pool2d(x, 3, 1))
+
+
+def test_photometric_loss_is_low_for_the_true_depth_and_pose_and_grows_with_a_wrong_scale():
+    from depthbench.methods.selfsup import photometric_terms, relative_poses
+    from depthbench.synthetic.rigs import rig_for
+    from depthbench.synthetic.sequence import SyntheticSequence, sequence_specs
+
+    # three frames 0.15 s apart (about 5 cm of baseline) of the EuRoC-like world at 128 x 192,
+    # without sensor noise (which adds the same error at any depth scale)
+    seq = SyntheticSequence(next(s for s in sequence_specs("euroc", "tiny") if s.name == "V1_01_easy"))
+    rig = rig_for("euroc")
+    K = rig.K_at(192, 128)
+    renders = [seq.render(i, K, 192, 128, rig.T_body_cam, noise=False) for i in (1, 4, 7)]
+    images = torch.stack([torch.from_numpy(r.image).permute(2, 0, 1).float() / 255 for r in renders])[None]
+    T_world_cam = torch.from_numpy(np.stack([r.T_world_cam for r in renders])).float()[None]
+    depth = torch.from_numpy(renders[1].depth_m)[None, None]
+    T = relative_poses(T_world_cam, 1)
+    Kt = torch.from_numpy(K).float()[None]
+    losses = {s: photometric_terms(images, 1, depth * s, T, Kt, automask=False).loss.item() for s in (1.0, 1.1, 0.9)}
+    assert losses[1.0] < 0.06
+    assert losses[1.1] > 1.1 * losses[1.0] and losses[0.9] > 1.1 * losses[1.0], losses

@@ -23,6 +23,8 @@ from __future__ import annotations
 
 import torch
 
+from depthbench.core.errors import ConfigError
+
 from depthbench.methods.networks.base import IMAGENET_MEAN, IMAGENET_STD, DepthNetwork
 from depthbench.methods.networks.midas import Scratch
 from depthbench.methods.networks.resnet import ResNetEncoder
@@ -43,12 +45,16 @@ class FusionDepthNet(DepthNetwork):
     network_name = "fusion"
 
     def __init__(self, layers: tuple[int, ...] = (2, 2, 2, 2), widths: tuple[int, ...] = (64, 128, 256, 512),
-                 stem_width: int = 64, decoder_widths: tuple[int, ...] = (64, 128, 192, 256)):
+                 stem_width: int = 64, decoder_widths: tuple[int, ...] = (64, 128, 192, 256),
+                 output_activation: str = "relu"):
         super().__init__(IMAGENET_MEAN, IMAGENET_STD)
         self.config = {"layers": list(layers), "widths": list(widths), "stem_width": stem_width,
-                       "decoder_widths": list(decoder_widths)}
+                       "decoder_widths": list(decoder_widths), "output_activation": output_activation}
         self.encoder = ResNetEncoder(tuple(layers), tuple(widths), stem_width)
+        if output_activation not in ("relu", "softplus"):
+            raise ConfigError(f"output_activation must be 'relu' or 'softplus', got {output_activation!r}")
         self.scratch = Scratch(self.encoder.channels[1:], tuple(decoder_widths), non_negative=True,
+                               output_activation=output_activation,
                                coarse_skip_unit=False)
 
     def predict(self, x: torch.Tensor) -> torch.Tensor:
@@ -62,8 +68,9 @@ class TeacherLarge(FusionDepthNet):
     network_name = "teacher_large"
 
     def __init__(self, layers: tuple[int, ...] = (2, 3, 4, 2), widths: tuple[int, ...] = (64, 128, 192, 320),
-                 stem_width: int = 64, decoder_widths: tuple[int, ...] = (64, 128, 192, 256)):
-        super().__init__(layers, widths, stem_width, decoder_widths)
+                 stem_width: int = 64, decoder_widths: tuple[int, ...] = (64, 128, 192, 256),
+                 output_activation: str = "relu"):
+        super().__init__(layers, widths, stem_width, decoder_widths, output_activation)
 
 
 class TinyDepthNet(FusionDepthNet):
@@ -72,5 +79,6 @@ class TinyDepthNet(FusionDepthNet):
     network_name = "tiny"
 
     def __init__(self, layers: tuple[int, ...] = (1, 1, 1, 1), widths: tuple[int, ...] = (16, 24, 32, 48),
-                 stem_width: int = 16, decoder_widths: tuple[int, ...] = (16, 24, 32, 48)):
-        super().__init__(layers, widths, stem_width, decoder_widths)
+                 stem_width: int = 16, decoder_widths: tuple[int, ...] = (16, 24, 32, 48),
+                 output_activation: str = "relu"):
+        super().__init__(layers, widths, stem_width, decoder_widths, output_activation)

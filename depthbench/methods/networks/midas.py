@@ -83,14 +83,17 @@ class Scratch(nn.Module):
         in_channels: widths of the four encoder levels (strides 4, 8, 16, 32).
         widths: decoder widths of the four levels; MiDaS small: (64, 128, 256, 512). Fusion
             block ``i`` maps ``widths[i]`` to ``widths[i - 1]`` (the finest keeps its width).
-        non_negative: end with a ReLU (inverse depth ≥ 0).
+        non_negative: end with a non-negative activation (inverse depth ≥ 0).
+        output_activation: that activation, ``"relu"`` (MiDaS) or ``"softplus"`` (always
+            positive with a gradient everywhere: a scale-and-shift-invariant loss leaves the output
+            level free, and a ReLU output that drifts below zero everywhere never recovers).
         coarse_skip_unit: give the coarsest fusion block its (unused) skip unit, as the
             official MiDaS weights do.
     """
 
     def __init__(self, in_channels: list[int] | tuple[int, ...],
                  widths: tuple[int, ...] = (64, 128, 256, 512), non_negative: bool = True,
-                 coarse_skip_unit: bool = True):
+                 coarse_skip_unit: bool = True, output_activation: str = "relu"):
         super().__init__()
         w = list(widths)
         self.layer1_rn = nn.Conv2d(in_channels[0], w[0], 3, padding=1, bias=False)
@@ -107,7 +110,7 @@ class Scratch(nn.Module):
             nn.Conv2d(w[0] // 2, 32, 3, padding=1),
             nn.ReLU(),
             nn.Conv2d(32, 1, 1),
-            nn.ReLU() if non_negative else nn.Identity(),
+            (nn.Softplus() if output_activation == "softplus" else nn.ReLU()) if non_negative else nn.Identity(),
             nn.Identity(),
         )
 

@@ -6,6 +6,7 @@ network_args:
   widths: [32, 48, 96, 192]
   stem_width: 32
   decoder_widths: [32, 48, 64, 96]
+  output_activation: softplus
 space: depth
 size: [128, 160]
 data:

@@ -6,6 +6,7 @@ network_args:
   widths: [32, 64, 128, 256]
   stem_width: 32
   decoder_widths: [32, 64, 96, 128]
+  output_activation: softplus
 space: inverse
 size: [128, 160]
 data:
@@ -15,9 +16,9 @@ data:
   heldout_frames_per_world: 4
   render_size: [160, 200]
 loop:
-  epochs: 12
+  epochs: 8
   batch_size: 8
   lr: 0.0003
-  lr_step_epochs: 9
+  lr_step_epochs: 6
   lr_gamma: 0.3
   log_every: 25
