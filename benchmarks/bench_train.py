@@ -21,9 +21,9 @@ import time
 
 import torch
 
+from depthbench.core.errors import DepthbenchError
 from depthbench.methods.base import build_config
 from depthbench.methods.networks import build_network
-from depthbench.core.errors import DepthbenchError
 from depthbench.methods.selfsup import MetricHead, load_network, resize_images
 from depthbench.methods.selftune import SelfTune, _SelfTuneTask
 

@@ -42,3 +42,28 @@ def write_small_sequence(path, *, n: int = 6, height: int = 48, width: int = 64,
 def small_sequence(tmp_path):
     """Path of a freshly written valid sequence file (6 frames, 48 x 64 RGB, depth, poses, sparse, IMU)."""
     return write_small_sequence(tmp_path / "synthetic" / "seq.h5")
+
+
+@pytest.fixture(scope="session")
+def synthetic_root(tmp_path_factory):
+    """``prepare synthetic --preset tiny`` of the EuRoC-like paper split at 64 x 96."""
+    from depthbench.cli.main import main
+
+    root = tmp_path_factory.mktemp("data")
+    code = main(["prepare", "synthetic", "--out", str(root), "--preset", "tiny", "--size", "64x96",
+                 "--sequences", "V1_01_easy", "V1_02_medium", "V2_01_easy", "--no-progress"])
+    assert code == 0
+    return root
+
+
+@pytest.fixture(scope="session")
+def tiny_checkpoint(tmp_path_factory):
+    """A randomly initialised ``tiny`` network saved in the depthbench checkpoint format."""
+    import torch
+
+    from depthbench.methods.networks import build_network, save_network
+
+    torch.manual_seed(0)
+    path = tmp_path_factory.mktemp("ckpt") / "tiny.pt"
+    save_network(build_network("tiny"), path)
+    return path

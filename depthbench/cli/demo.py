@@ -42,6 +42,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--quick", action="store_true", help="EuRoC only, fewer frames and runs (about 5 minutes)")
     parser.add_argument("--frames", type=int, help="frames per synthetic sequence (default 120; quick 48)")
     parser.add_argument("--jobs", type=int, default=2, help="jobs run at once (default 2)")
+    parser.add_argument("--data-only", action="store_true", help="stop after synth and prepare")
+    parser.add_argument("--fresh", action="store_true",
+                        help="re-synthesise and re-prepare even where the demo's data already exist")
 
 
 def _jobs(args, out) -> list[list[tuple[str, list[str]]]]:
@@ -49,14 +52,19 @@ def _jobs(args, out) -> list[list[tuple[str, list[str]]]]:
     frames = args.frames or (48 if args.quick else 120)
     datasets = DATASETS[:1] if args.quick else DATASETS
     native, data, runs = out / "native", out / "data", out / "runs"
+    def have(paths):
+        return not args.fresh and all(p.exists() for p in paths)
+
     synth = [(f"synth {fmt}", ["synth", fmt, "--out", str(native / name), "--preset", "demo", "--frames", str(frames),
-                                "--sequences", *seqs, "--quiet"]) for name, fmt, seqs, _ in datasets]
+                                "--sequences", *seqs, "--quiet"]) for name, fmt, seqs, _ in datasets
+             if not have([native / name / seq for seq in seqs])]
     # the simulated VIO is imported as the users of real data import theirs (VINS-Mono's csv); ScanNet
     # has no VIO: its own (GT) camera poses supervise, as in the paper
     vio = {name: ["--poses", str(native / name / "{sequence}" / "vins_result_no_loop.csv") + ":vins"]
            for name in ("euroc", "openloris")}
     prepare = [(f"prepare {name}", ["prepare", name, "--src", str(native / name), "--out", str(data), "--size",
-                                    "256x384", *vio.get(name, []), "--no-progress"]) for name, _, _, _ in datasets]
+                                    "256x384", *vio.get(name, []), "--no-progress"]) for name, _, seqs, _ in datasets
+               if not have([data / name / f"{seq}.h5" for seq in seqs])]
     common = ["--preset", "cpu", "--runs", str(runs), "--no-progress"]
     method_jobs = []
     for name, _, _, setting in datasets:
@@ -143,13 +151,21 @@ def run(args: argparse.Namespace) -> int:
     start = time.perf_counter()
     stages = _jobs(args, out)
     timings = {}
-    missing = _missing_release()
+    missing = [] if args.data_only else _missing_release()
     if missing:
         print(f"no release checkpoint for {', '.join(missing)}: pretraining (this takes long; 'make teacher' "
               "regenerates the committed ones)")
         timings["pretrain"] = _run_stage("pretrain", _pretrain_missing(missing, out, args.jobs), args.jobs)
     for label, jobs in zip(("synth", "prepare", "methods"), stages):
-        timings[label] = _run_stage(label, jobs, args.jobs)
+        if label == "methods" and args.data_only:
+            break
+        if jobs:
+            timings[label] = _run_stage(label, jobs, args.jobs)
+        else:
+            print(f"[{label}] already done in {out} (--fresh redoes it)")
+    if args.data_only:
+        print("demo data ready: " + ", ".join(f"{k} {v / 60:.1f} min" for k, v in timings.items()))
+        return 0
     from depthbench.cli.main import main as cli_main
 
     t0 = time.perf_counter()

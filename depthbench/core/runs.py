@@ -93,8 +93,9 @@ _CURVE_FLUSH_EVERY = 100
 # --------------------------------------------------------------------------------------------
 def run_id_for(method: str, dataset: str, *, ablation: str = DEFAULT_ABLATION, setting: str | None = None,
                seed: int | None = None) -> str:
-    """A readable, file-safe run id: ``<method>_<ablation>_<setting or dataset>[_s<seed>]``."""
-    parts = [method, ablation, setting or dataset] + ([f"s{seed}"] if seed is not None else [])
+    """A readable, file-safe run id: ``<method>_<ablation>_<dataset>[_<setting>][_s<seed>]``."""
+    parts = [method, ablation, dataset] + ([setting] if setting and setting != dataset else []) \
+        + ([f"s{seed}"] if seed is not None else [])
     return "_".join(_safe(p) for p in parts)
 
 

@@ -46,9 +46,9 @@ CAM0_CALIBRATION = {
 VICON_T_BS = [0.33638, -0.01749, 0.94156, 0.06901, -0.02078, -0.99972, -0.01114, -0.02781,
               0.94150, -0.01582, -0.33665, -0.12395, 0.0, 0.0, 0.0, 1.0]
 
-#: Splatting parameters of the GT depth rendered from ``pointcloud0/data.ply``: the splat radius
-#: is half of ``splat_scale`` x the cloud's median nearest-neighbour spacing as seen at the point's
-#: depth (at most ``max_radius_px``), and pixels farther than
+#: Splatting parameters of the GT depth rendered from ``pointcloud0/data.ply``: each point's splat
+#: radius is half of ``splat_scale`` x its own spacing (mean distance to its 3 nearest neighbours)
+#: as seen at its depth (at most ``max_radius_px``), and pixels farther than
 #: ``occlusion_ratio`` x the nearest depth within ``occlusion_window_px`` are cleared.
 SPLAT = {"splat_scale": 2.0, "max_radius_px": 12, "occlusion_ratio": 1.15, "occlusion_window_px": 3}
 
@@ -320,17 +320,17 @@ class _PointCloudDepth:
     def __init__(self, ply: Path):
         self.points, _ = read_ply_points(ply)
         self.count = len(self.points)
-        self.spacing_m = _median_spacing(self.points)
+        self.spacing_per_point = _local_spacing(self.points)
+        self.spacing_m = float(np.median(self.spacing_per_point))
 
     def __call__(self, T_world_cam: np.ndarray, K: np.ndarray, height: int, width: int) -> np.ndarray:
-        return splat_depth(self.points, T_world_cam, K, height, width, spacing_m=self.spacing_m, **SPLAT)
+        return splat_depth(self.points, T_world_cam, K, height, width, spacing_m=self.spacing_per_point, **SPLAT)
 
 
-def _median_spacing(points: np.ndarray, sample: int = 2000, seed: int = 0) -> float:
-    """Median nearest-neighbour distance of a random sample of the cloud, metres."""
+def _local_spacing(points: np.ndarray, k: int = 4) -> np.ndarray:
+    """(M,) each point's mean distance to its ``k - 1`` nearest neighbours, metres (a scan is denser
+    on near, small surfaces than on large far walls: one global spacing leaves holes)."""
     from scipy.spatial import cKDTree
 
-    rng = np.random.default_rng(seed)
-    idx = rng.choice(len(points), size=min(sample, len(points)), replace=False)
-    dist, _ = cKDTree(points).query(points[idx], k=2)
-    return float(np.median(dist[:, 1]))
+    dist, _ = cKDTree(points).query(points, k=k)
+    return dist[:, 1:].mean(axis=1)

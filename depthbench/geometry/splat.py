@@ -2,7 +2,8 @@
 
 Each point is drawn as a square of side ``2r + 1`` pixels centred on its projection, with
 ``r = ceil(splat_scale · f · spacing_m / (2 z))`` (half the point spacing as seen at depth z, so
-neighbouring squares touch) clipped to ``[0, max_radius_px]`` (``spacing_m`` is
+neighbouring squares touch; ``spacing_m`` may be given per point, for clouds of uneven density)
+clipped to ``[0, max_radius_px]`` (``spacing_m`` is
 the cloud's typical point spacing, ``f`` the focal length), and every pixel keeps the smallest z
 that covers it. Near surfaces therefore cover the gaps between their points and far points do
 not show through them. A last pass removes pixels much farther than the nearest depth in their
@@ -38,7 +39,8 @@ def splat_depth(
         points_world: (M, 3) float64 metres, world frame.
         T_world_cam: (4, 4) camera-to-world pose.
         K: (3, 3) pinhole intrinsics for a ``height x width`` image.
-        spacing_m: typical distance between neighbouring points of the cloud, metres.
+        spacing_m: distance between neighbouring points of the cloud, metres: a scalar, or (M,)
+            per point (e.g. the mean distance to its nearest neighbours).
         splat_scale: multiplies the splat radius (1 = just close the gaps of an even cloud).
         max_radius_px: largest splat radius, pixels.
         min_depth_m: points nearer than this are ignored.
@@ -55,10 +57,11 @@ def splat_depth(
     z = p[:, 2]
     front = z > min_depth_m
     p, z = p[front], z[front]
+    spacing = np.broadcast_to(np.asarray(spacing_m, dtype=np.float64), front.shape)[front]
     fx, fy, cx, cy = K[0, 0], K[1, 1], K[0, 2], K[1, 2]
     u = np.rint(fx * p[:, 0] / z + cx).astype(np.int64)
     v = np.rint(fy * p[:, 1] / z + cy).astype(np.int64)
-    r = np.clip(np.ceil(splat_scale * max(fx, fy) * spacing_m / (2.0 * z)), 0, max_radius_px).astype(np.int64)
+    r = np.clip(np.ceil(splat_scale * max(fx, fy) * spacing / (2.0 * z)), 0, max_radius_px).astype(np.int64)
     inside = (u + r >= 0) & (u - r < width) & (v + r >= 0) & (v - r < height)
     u, v, z, r = u[inside], v[inside], z[inside], r[inside]
     zbuf = np.full(height * width, np.inf)

@@ -72,14 +72,20 @@ def train_and_evaluate(*, method: str, cfg: Any, run_dir: Path, data, task=None,
     from depthbench.core.config import to_dict
     from depthbench.core.runs import RunWriter
     from depthbench.methods.evaluation import evaluate_and_record
-    from depthbench.methods.training import fit
+    from depthbench.methods.training import dist_context, fit
 
     run_dir = Path(run_dir)
+    ctx = dist_context()
+    if not ctx.is_main:  # under torchrun: the other ranks train; rank 0 alone evaluates and writes
+        if task is not None:
+            fit(task, train_set, cfg.loop, run_dir, resume=resume, progress=False, ctx=ctx)
+        _finish_distributed(ctx)
+        return {"headline": f"rank {ctx.rank} done", "results": {}}
     writer = RunWriter(run_dir)
     writer.write_config(to_dict(cfg) | {"method": method})
     with writer:
         if task is not None:
-            fit(task, train_set, cfg.loop, run_dir, run_writer=writer, resume=resume, progress=progress)
+            fit(task, train_set, cfg.loop, run_dir, run_writer=writer, resume=resume, progress=progress, ctx=ctx)
             for m in task.modules().values():
                 m.eval()
         results = evaluate_and_record(predictor(), data.test, dataset=cfg.data.dataset, writer=writer,
@@ -88,9 +94,12 @@ def train_and_evaluate(*, method: str, cfg: Any, run_dir: Path, data, task=None,
         fields = extra() if callable(extra) else dict(extra or {})
         fields.setdefault("pose_source", data.pose_source)
         fields.setdefault("data", data.describe())
+        if ctx.distributed:
+            fields.setdefault("world_size", ctx.world_size)
         writer.write_summary(method=method, dataset=cfg.data.dataset, ablation=ablation,
                              setting=data.setting or None, seed=cfg.loop.seed if hasattr(cfg, "loop") else None,
                              primary_scaling=primary, extra=fields)
+    _finish_distributed(ctx)
     main = results.get(primary) or next(iter(results.values()))
     m = main.summary["metrics"]
     headline = f"abs_rel {m['abs_rel']['mean']:.3f}, rmse {m['rmse']['mean']:.3f} m ({main.scaling})"
@@ -110,3 +119,11 @@ def load_run_config(method_cls: Any, run_dir: Path) -> Any:
     saved = read_yaml(path)
     saved.pop("method", None)
     return from_dict(method_cls.config_class, saved, where=str(path))
+
+
+def _finish_distributed(ctx) -> None:
+    if ctx.distributed:
+        import torch.distributed as dist
+
+        dist.barrier()
+        dist.destroy_process_group()

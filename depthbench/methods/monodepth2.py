@@ -61,7 +61,7 @@ class _Monodepth2Task:
         H, W = target.shape[-2:]
         T_src_tgt = relative_poses(batch["T_world_cam"], self.ref)
         net = self.nets["network"]
-        disps = net.module.forward_multiscale(target) if hasattr(net, "module") else net.forward_multiscale(target)
+        disps = net(target, multiscale=True)
         photo, smooth = [], []
         for s, disp in enumerate(disps[: cfg.scales]):
             up = F.interpolate(disp, size=(H, W), mode="bilinear", align_corners=False)

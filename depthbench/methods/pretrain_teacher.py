@@ -82,10 +82,13 @@ class PretrainData:
 
 @dataclass(frozen=True)
 class Augment:
-    """Training augmentation: crop scale range (fraction of the render), flips, colour jitter."""
+    """Training augmentation: crop scale range (fraction of the render), flips, colour jitter, and
+    the probability of a grey image (EuRoC's cameras are grey; a network that only saw colour
+    would meet grey images out of distribution)."""
 
     crop_scale: tuple[float, float] = (0.6, 1.0)
     flip: bool = True
+    grey: float = 0.3
     brightness: float = 0.25
     contrast: float = 0.25
     saturation: float = 0.3
@@ -233,6 +236,8 @@ class _AugmentedFrames(Dataset):
         grey = x.mean(axis=2, keepdims=True)
         x = (x - grey) * rng.uniform(1 - a.saturation, 1 + a.saturation) + grey
         x = np.clip(x, 0, 1) ** rng.uniform(1 - a.gamma, 1 + a.gamma)
+        if rng.uniform() < a.grey:
+            x = np.repeat(x @ np.array([0.299, 0.587, 0.114], np.float32)[:, None], 3, axis=2)
         return {"image": torch.from_numpy(np.ascontiguousarray(x.transpose(2, 0, 1))),
                 "depth_m": torch.from_numpy(np.ascontiguousarray(depth))[None]}
 
@@ -353,13 +358,31 @@ class PretrainTeacher:
                                      f"{q[key + '/abs_rel']:.3f}, delta1 {q[key + '/a1']:.3f}"}
 
 
+#: Held-out worlds re-evaluated by the release test (a quick subset of the held-out set).
+CHECK_WORLDS = 4
+
+
+def check_quality(net, record: dict, *, cache_dir: Path | None = None) -> dict[str, float]:
+    """Zero-shot quality on the first :data:`CHECK_WORLDS` held-out worlds (the release test's check)."""
+    size = tuple(record["size"])
+    im, de = render_pretraining_frames(HELDOUT_FIRST_SEED, CHECK_WORLDS, 4, size, PretrainData().focal_range, 1,
+                                       cache_dir or default_cache_dir(), progress=False)
+    return evaluate_relative(net, im, de, size, record["space"])
+
+
 def export_checkpoint(run_dir: Path, target: Path) -> None:
-    """Copy a pretraining run's ``network.pt`` to ``target`` and its record to ``target`` .json."""
+    """Copy a pretraining run's ``network.pt`` to ``target`` and its record, with the quick check's
+    numbers (:func:`check_quality`), to ``target`` .json."""
     import shutil
+
+    from depthbench.methods.networks import load_pretrained
 
     target.parent.mkdir(parents=True, exist_ok=True)
     record = json.loads((Path(run_dir) / "teacher.json").read_text())
     record["checkpoint"] = target.name
+    net = load_pretrained(record["network"], Path(run_dir) / "network.pt")
+    record["check"] = {"heldout_worlds": CHECK_WORLDS, "frames_per_world": 4,
+                       "zero_shot": check_quality(net, record)}
     with atomic_path(target) as tmp:
         shutil.copyfile(Path(run_dir) / "network.pt", tmp)
     write_text_atomic(target.with_suffix(".json"), json.dumps(record, indent=2) + "\n")

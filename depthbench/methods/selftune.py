@@ -44,7 +44,7 @@ from depthbench.methods.selfsup import (
     relative_poses,
     resize_images,
 )
-from depthbench.methods.training import LoopConfig
+from depthbench.methods.training import LoopConfig, unwrap
 
 __all__ = ["SelfTune", "SelfTuneConfig", "NetConfig", "NormConfig", "LossConfig", "ABLATIONS"]
 
@@ -58,12 +58,15 @@ class NetConfig:
         checkpoint: ``release:<name>`` (committed / cached), a file path, or ``""`` (random init).
         size: (height, width) of the network's input (multiples of 32).
         space: what the network outputs: ``inverse`` depth (MiDaS-like) or ``depth`` (LeReS-like).
+        args: constructor arguments when built without a checkpoint (the ``scratch`` ablation's
+            student must have the pretrained one's architecture); a checkpoint carries its own.
     """
 
     network: str = "tiny"
     checkpoint: str = ""
     size: tuple[int, int] = (128, 192)
     space: str = "inverse"
+    args: dict = field(default_factory=dict)
 
     def __post_init__(self):
         if self.space not in ("inverse", "depth"):
@@ -205,9 +208,8 @@ class _SelfTuneTask:
             out["consistency"] = consistency_term(depth, depth_src, T_src_tgt, K, reproj.automask, mode=lw.c_mode)
             total = total + lw.w_c * out["consistency"]
         out["loss"] = total
-        with torch.no_grad():
-            out["scale_a"] = self.nets["head"].a.detach().clone()
-            out["shift_b"] = self.nets["head"].b.detach().clone()
+        head = unwrap(self.nets["head"])
+        out["scale_a"], out["shift_b"] = head.a.detach().clone(), head.b.detach().clone()
         return out
 
 
@@ -248,7 +250,7 @@ class SelfTune:
 
     def build(self, cfg: SelfTuneConfig):
         """Student, metric head and (frozen) teacher, untrained statistics."""
-        student = load_network(cfg.student.network, cfg.student.checkpoint)
+        student = load_network(cfg.student.network, cfg.student.checkpoint, cfg.student.args)
         if cfg.student.space != "inverse":
             raise ConfigError("the SelfTune student must predict inverse depth (student.space=inverse)")
         head = MetricHead(cfg.min_depth_m, cfg.max_depth_m, per_image=cfg.norm.mode == "per-image",
@@ -302,7 +304,7 @@ class SelfTune:
         from depthbench.methods.training import load_modules
 
         cfg = load_run_config(cls, run_dir)
-        student = load_network(cfg.student.network, cfg.student.checkpoint)  # the same architecture
+        student = load_network(cfg.student.network, cfg.student.checkpoint, cfg.student.args)  # same architecture
         head = MetricHead(cfg.min_depth_m, cfg.max_depth_m, per_image=cfg.norm.mode == "per-image")
         load_modules(run_dir, {"student": student, "head": head})
         return cls.predictor(student.eval(), head.eval(), cfg), cfg

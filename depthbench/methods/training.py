@@ -29,7 +29,7 @@ from depthbench.core.errors import InputError
 from depthbench.core.io import atomic_path
 
 __all__ = ["LoopConfig", "TrainTask", "fit", "seed_everything", "DistContext", "dist_context", "CHECKPOINT_NAME",
-           "load_modules"]
+           "load_modules", "unwrap"]
 
 CHECKPOINT_NAME = "checkpoint.pt"
 
@@ -86,6 +86,11 @@ class TrainTask(Protocol):
 
     def training_step(self, batch: dict[str, torch.Tensor], step: int) -> dict[str, torch.Tensor]:
         """Losses of one batch: ``"loss"`` (the total, differentiated) and any logged terms."""
+
+
+def unwrap(module: nn.Module) -> nn.Module:
+    """The module inside a DistributedDataParallel wrapper (the module itself otherwise)."""
+    return getattr(module, "module", module)
 
 
 def seed_everything(seed: int) -> None:

@@ -10,7 +10,7 @@ from depthbench.core.runs import DEFAULT_ABLATION, Run
 
 __all__ = [
     "METHOD_ORDER", "METHOD_LABELS", "DATASET_LABELS", "DATA_ORDER", "ABLATION_ORDER",
-    "ABLATION_LOSSES", "ABLATION_MODEL_LABELS", "TEACHER_DEPTH",
+    "ABLATION_LOSSES", "ABLATION_MODEL_LABELS", "TEACHER_DEPTH", "STANDARD_SETTINGS",
     "method_label", "data_label", "data_sort_key", "method_sort_key", "ablation_sort_key", "slug",
 ]
 
@@ -56,9 +56,16 @@ def method_label(method: str) -> str:
     return METHOD_LABELS.get(method, method)
 
 
+#: Split settings that name "the dataset's standard split" rather than an experimental setting: a
+#: run with one of these is labelled by its dataset (EuRoC), others by the setting (OL-Market).
+STANDARD_SETTINGS = ("paper", "demo", "official", "euroc-paper")
+
+
 def data_label(run: Run) -> str:
     """The Data column of a run: its setting (``OL-Market``) or its dataset's display name."""
-    return run.setting or DATASET_LABELS.get(run.dataset, run.dataset)
+    if run.setting and run.setting not in STANDARD_SETTINGS:
+        return run.setting
+    return DATASET_LABELS.get(run.dataset, run.dataset)
 
 
 def data_sort_key(label: str) -> tuple[int, str]:

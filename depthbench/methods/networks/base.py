@@ -86,14 +86,18 @@ class DepthNetwork(nn.Module):
         """(B, 3, H, W) *normalised* input → (B, 1, H, W) relative inverse depth, ≥ 0."""
         raise NotImplementedError
 
-    def forward(self, image: torch.Tensor) -> torch.Tensor:
+    def forward(self, image: torch.Tensor, *, multiscale: bool = False):
         """Relative inverse depth of an image.
 
         Args:
             image: (B, 3, H, W) float RGB in [0, 1], H and W multiples of 32.
+            multiscale: return :meth:`forward_multiscale` instead (through ``forward``, so that a
+                DistributedDataParallel wrapper sees the call).
         Returns:
             (B, 1, H, W) relative inverse depth, non-negative, same dtype as ``image``.
         """
+        if multiscale:
+            return self.forward_multiscale(image)
         check_image(image, self.multiple_of, min_size=self.min_size)
         return self.predict(self.normalise(image))
 

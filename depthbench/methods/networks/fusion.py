@@ -24,7 +24,6 @@ from __future__ import annotations
 import torch
 
 from depthbench.core.errors import ConfigError
-
 from depthbench.methods.networks.base import IMAGENET_MEAN, IMAGENET_STD, DepthNetwork
 from depthbench.methods.networks.midas import Scratch
 from depthbench.methods.networks.resnet import ResNetEncoder

@@ -1,6 +1,8 @@
 # The release student (the stand-in for MiDaS small, the lightweight network SelfTune fine-tunes):
 # the tiny network (0.22 M parameters), inverse depth, the same worlds as the teacher.
 network: tiny
+network_args:
+  output_activation: softplus
 space: inverse
 size: [128, 160]
 data:

@@ -16,9 +16,9 @@ data:
   heldout_frames_per_world: 4
   render_size: [160, 200]
 loop:
-  epochs: 8
+  epochs: 6
   batch_size: 8
   lr: 0.0003
-  lr_step_epochs: 6
+  lr_step_epochs: 5
   lr_gamma: 0.3
   log_every: 25

@@ -2,9 +2,12 @@
 # training and evaluation at 128 x 192.
 data:
   size: [128, 192]
+  frame_step: 3
 student:
   network: tiny
   checkpoint: release:student
+  args:
+    output_activation: softplus
   size: [64, 96]
 teacher:
   network: teacher_large

@@ -5,6 +5,8 @@ data:
 student:
   network: tiny
   checkpoint: release:student
+  args:
+    output_activation: softplus
   size: [64, 96]
 teacher:
   network: tiny

@@ -1,6 +1,7 @@
 # Minutes on two CPU cores: 128 x 192, the same number of steps as SelfTune's cpu preset.
 data:
   size: [128, 192]
+  frame_step: 3
 loop:
   epochs: 3
   batch_size: 4

@@ -1,0 +1,28 @@
+"""The shared training loop under torchrun: DistributedDataParallel with gloo on two CPU processes."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import subprocess
+import sys
+
+from depthbench.core.runs import read_run
+
+
+def test_selftune_trains_under_torchrun_with_two_cpu_processes(synthetic_root, tiny_checkpoint, tmp_path):
+    run_dir = tmp_path / "ddp"
+    cmd = [sys.executable, "-m", "torch.distributed.run", "--standalone", "--nproc_per_node", "2",
+           "-m", "depthbench.cli.main", "run", "selftune", "--preset", "tiny", "--dataset", "synthetic",
+           "--set", f"data.root={synthetic_root}", "--set", f"student.checkpoint={tiny_checkpoint}",
+           "--set", f"teacher.checkpoint={tiny_checkpoint}", "--run-dir", str(run_dir), "--no-progress"]
+    env = dict(os.environ, OMP_NUM_THREADS="1")
+    proc = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    summary = json.loads((run_dir / "summary.json").read_text())
+    assert summary["world_size"] == 2
+    run = read_run(run_dir)
+    assert math.isfinite(run.mean("abs_rel", "none"))
+    # 8 snippets split over 2 ranks, batch 2: 2 steps per epoch and rank, 2 epochs
+    assert list(run.curves()["step"]) == [0, 1, 2, 3]
