@@ -25,9 +25,9 @@ def report(synthetic_root, tiny_checkpoint, tmp_path_factory):
                 "--set", f"data.root={synthetic_root}"]
         if ablation != "full":
             argv += ["--ablation", ablation]
-        if method in ("selftune",):
-            argv += ["--set", f"student.checkpoint={tiny_checkpoint}" if ablation != "scratch" else "student.checkpoint=",
-                     "--set", f"teacher.checkpoint={tiny_checkpoint}"]
+        if method == "selftune":
+            student = "" if ablation == "scratch" else tiny_checkpoint
+            argv += ["--set", f"student.checkpoint={student}", "--set", f"teacher.checkpoint={tiny_checkpoint}"]
         if method in ("teacher-median", "vi-depth-ga"):
             argv += ["--set", f"teacher.checkpoint={tiny_checkpoint}", "--set", "teacher.network=tiny",
                      "--set", "teacher.size=[64, 96]"]
