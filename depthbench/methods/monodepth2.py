@@ -20,7 +20,7 @@ import torch.nn.functional as F
 from depthbench.methods.data import DataConfig, resolve_data, training_set
 from depthbench.methods.losses import disp_to_depth, edge_aware_smoothness
 from depthbench.methods.selfsup import is_grey, photometric_terms, relative_poses, resize_images
-from depthbench.methods.training import LoopConfig
+from depthbench.methods.training import LoopConfig, NetworkTask
 
 __all__ = ["Monodepth2", "Monodepth2Config"]
 
@@ -43,16 +43,10 @@ class Monodepth2Config:
     ablation: str = "full"
 
 
-class _Monodepth2Task:
+class _Monodepth2Task(NetworkTask):
     def __init__(self, cfg: Monodepth2Config, net, ref: int):
-        self.cfg, self.ref = cfg, ref
-        self.nets = {"network": net}
-
-    def modules(self):
-        return self.nets
-
-    def param_groups(self):
-        return [{"params": list(self.nets["network"].parameters())}]
+        super().__init__(cfg, net)
+        self.ref = ref
 
     def training_step(self, batch, step):
         cfg = self.cfg

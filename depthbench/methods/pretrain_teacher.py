@@ -34,7 +34,7 @@ from torch.utils.data import Dataset
 
 from depthbench.core.config import to_dict
 from depthbench.core.io import atomic_path, write_text_atomic
-from depthbench.methods.training import LoopConfig
+from depthbench.methods.training import LoopConfig, NetworkTask
 
 __all__ = [
     "PretrainConfig",
@@ -242,16 +242,10 @@ class _AugmentedFrames(Dataset):
                 "depth_m": torch.from_numpy(np.ascontiguousarray(depth))[None]}
 
 
-class _PretrainTask:
+class _PretrainTask(NetworkTask):
     def __init__(self, net, space: str):
-        self.nets = {"network": net}
+        super().__init__(None, net)
         self.space = space
-
-    def modules(self):
-        return self.nets
-
-    def param_groups(self):
-        return [{"params": [p for p in self.nets["network"].parameters() if p.requires_grad]}]
 
     def training_step(self, batch, step):
         from depthbench.methods.losses import ssi_distillation_loss

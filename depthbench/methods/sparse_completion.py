@@ -23,7 +23,7 @@ from torch import nn
 from depthbench.methods.data import DataConfig, resolve_data, training_set
 from depthbench.methods.losses import disp_to_depth, edge_aware_smoothness, masked_mean
 from depthbench.methods.selfsup import is_grey, photometric_terms, relative_poses
-from depthbench.methods.training import LoopConfig
+from depthbench.methods.training import LoopConfig, NetworkTask
 
 __all__ = ["SparseCompletion", "CompletionConfig", "CompletionNet", "SparseConv"]
 
@@ -106,16 +106,7 @@ class CompletionConfig:
     ablation: str = "full"
 
 
-class _CompletionTask:
-    def __init__(self, cfg: CompletionConfig, net: CompletionNet):
-        self.cfg = cfg
-        self.nets = {"network": net}
-
-    def modules(self):
-        return self.nets
-
-    def param_groups(self):
-        return [{"params": list(self.nets["network"].parameters())}]
+class _CompletionTask(NetworkTask):
 
     def training_step(self, batch, step):
         cfg = self.cfg

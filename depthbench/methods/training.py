@@ -29,7 +29,7 @@ from depthbench.core.errors import InputError
 from depthbench.core.io import atomic_path
 
 __all__ = ["LoopConfig", "TrainTask", "fit", "seed_everything", "DistContext", "dist_context", "CHECKPOINT_NAME",
-           "load_modules", "unwrap"]
+           "load_modules", "unwrap", "NetworkTask"]
 
 CHECKPOINT_NAME = "checkpoint.pt"
 
@@ -86,6 +86,21 @@ class TrainTask(Protocol):
 
     def training_step(self, batch: dict[str, torch.Tensor], step: int) -> dict[str, torch.Tensor]:
         """Losses of one batch: ``"loss"`` (the total, differentiated) and any logged terms."""
+
+
+class NetworkTask:
+    """A :class:`TrainTask` that trains one network (``self.nets["network"]``) with one Adam group;
+    subclasses write ``training_step``."""
+
+    def __init__(self, cfg, net: nn.Module):
+        self.cfg = cfg
+        self.nets = {"network": net}
+
+    def modules(self) -> dict[str, nn.Module]:
+        return self.nets
+
+    def param_groups(self) -> list[dict]:
+        return [{"params": [p for p in self.nets["network"].parameters() if p.requires_grad]}]
 
 
 def unwrap(module: nn.Module) -> nn.Module:

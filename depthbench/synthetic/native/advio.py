@@ -38,6 +38,7 @@ import cv2
 import numpy as np
 
 from depthbench.core.errors import InputError
+from depthbench.datasets.advio import calibration_name
 from depthbench.geometry.cameras import RadTanCamera
 from depthbench.geometry.rotations import matrix_to_quat_wxyz
 from depthbench.synthetic import rigs
@@ -57,19 +58,6 @@ def sequence_number(name: str) -> int:
         return int(name.rsplit("-", 1)[1])
     except (IndexError, ValueError):
         raise InputError(None, f"ADVIO sequence names look like 'advio-01', got {name!r}") from None
-
-
-def calibration_name(number: int) -> str:
-    """``iphone-0N`` for sequence ``number`` (1-12: 02, 13-17: 03, 18-19: 01, 20-23: 04)."""
-    if 1 <= number <= 12:
-        return "iphone-02"
-    if 13 <= number <= 17:
-        return "iphone-03"
-    if 18 <= number <= 19:
-        return "iphone-01"
-    if 20 <= number <= 23:
-        return "iphone-04"
-    raise InputError(None, f"ADVIO has sequences 1-23, got {number}")
 
 
 def camera_for(number: int) -> RadTanCamera:
