@@ -33,6 +33,9 @@ DATASETS = [
 #: depth-space teacher of Table III).
 EUROC_ABLATIONS = ["full", "no-lc", "photo-only", "scratch", "norm-per-image", "no-automask", "teacher=depth"]
 BASELINES = ["teacher-median", "vi-depth-ga", "monodepth2", "sparse-completion"]
+#: Datasets whose prepared sequences carry a sparse depth source (ScanNet: ``gt-sample-100``, the
+#: paper's protocol); the sparse baselines run only there.
+SPARSE_DATASETS = ("scannet",)
 RELEASE_NAMES = ("teacher", "student", "teacher-depth")
 
 
@@ -57,7 +60,7 @@ def _jobs(args, out) -> list[list[tuple[str, list[str]]]]:
 
     synth = [(f"synth {fmt}", ["synth", fmt, "--out", str(native / name), "--preset", "demo", "--frames", str(frames),
                                 "--sequences", *seqs, "--quiet"]) for name, fmt, seqs, _ in datasets
-             if not have([native / name / seq for seq in seqs])]
+             if not have([native / name / ("scans" if fmt == "scannet-sens" else "") / seq for seq in seqs])]
     # the simulated VIO is imported as the users of real data import theirs (VINS-Mono's csv); ScanNet
     # has no VIO: its own (GT) camera poses supervise, as in the paper
     vio = {name: ["--poses", str(native / name / "{sequence}" / "vins_result_no_loop.csv") + ":vins"]
@@ -77,6 +80,8 @@ def _jobs(args, out) -> list[list[tuple[str, list[str]]]]:
             method_jobs.append((f"selftune {ablation} {name}", ["run", "selftune", "--ablation", ablation,
                                                                   *data_args, *common]))
         baselines = ["teacher-median", "monodepth2"] if args.quick else BASELINES
+        if name not in SPARSE_DATASETS:  # EuRoC and OpenLORIS ship no SLAM points to complete from
+            baselines = [b for b in baselines if b not in ("vi-depth-ga", "sparse-completion")]
         for method in baselines:
             method_jobs.append((f"{method} {name}", ["run", method, *data_args, *common]))
         if name == "euroc" and not args.quick:

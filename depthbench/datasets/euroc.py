@@ -50,7 +50,7 @@ VICON_T_BS = [0.33638, -0.01749, 0.94156, 0.06901, -0.02078, -0.99972, -0.01114,
 #: radius is half of ``splat_scale`` x its own spacing (mean distance to its 3 nearest neighbours)
 #: as seen at its depth (at most ``max_radius_px``), and pixels farther than
 #: ``occlusion_ratio`` x the nearest depth within ``occlusion_window_px`` are cleared.
-SPLAT = {"splat_scale": 2.0, "max_radius_px": 12, "occlusion_ratio": 1.15, "occlusion_window_px": 3}
+SPLAT = {"splat_scale": 2.0, "max_radius_px": 32, "occlusion_ratio": 1.15, "occlusion_window_px": 5}
 
 TOPIC_CAM0 = "/cam0/image_raw"
 TOPIC_IMU = "/imu0"

@@ -28,7 +28,7 @@ def splat_depth(
     *,
     spacing_m: float,
     splat_scale: float = 1.0,
-    max_radius_px: int = 12,
+    max_radius_px: int = 32,
     min_depth_m: float = 0.05,
     occlusion_ratio: float = 1.15,
     occlusion_window_px: int = 3,

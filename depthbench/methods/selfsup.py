@@ -18,9 +18,10 @@ from torch import Tensor, nn
 
 from depthbench.core.errors import InputError
 from depthbench.geometry.transforms import inverse_warp, invert_pose, warp_depth
-from depthbench.methods.losses import ReprojectionResult, disp_to_depth, min_reprojection_loss, scale_consistency_loss
+from depthbench.methods.losses import ReprojectionResult, min_reprojection_loss, scale_consistency_loss
 
 __all__ = [
+    "soft_range",
     "is_grey",
     "MetricHead",
     "relative_poses",
@@ -78,14 +79,34 @@ def is_grey(batch: dict) -> bool:
     return bool(flag.all()) if flag is not None else False
 
 
+def soft_range(sigma: Tensor, min_disp: float, max_disp: float) -> Tensor:
+    """``min_disp + (max_disp - min_disp) · σ`` on [0, 1], continued by exponentials (positive,
+    same value and slope at 0 and 1) below 0 and above 1, so that the gradient never vanishes.
+
+    Args:
+        sigma: any shape, unbounded.
+    Returns:
+        disparity > 0 (1/m), same shape.
+    """
+    k = max_disp - min_disp
+    low = min_disp * torch.exp(k * sigma.clamp(max=0.0) / min_disp)
+    high = max_disp * torch.exp(k * (sigma.clamp(min=1.0) - 1.0) / max_disp)
+    mid = min_disp + k * sigma.clamp(0.0, 1.0)
+    return torch.where(sigma < 0, low, torch.where(sigma > 1, high, mid))
+
+
 class MetricHead(nn.Module):
     """Relative inverse depth -> metric depth through fixed normalisation and a learnable affine.
 
     ``d̃ = (s - lo) / (hi - lo)`` with ``lo, hi`` either frozen statistics (robust quantiles of
     the pretrained network's output over the training split, set once by :meth:`set_statistics`)
     or, with ``per_image``, each image's own min and max (the paper's literal normalisation,
-    which removes all scale). Then ``σ = clamp(a · d̃ + b, 0, 1)`` with learnable ``a, b``
-    (initially 1 and 0) and ``disp, depth = disp_to_depth(σ, min_depth_m, max_depth_m)``.
+    which removes all scale). Then ``σ = a · d̃ + b`` with learnable ``a, b`` (initially 1 and 0)
+    and ``disp, depth = disp_to_depth(σ, min_depth_m, max_depth_m)`` for σ in [0, 1], continued
+    outside [0, 1] by exponentials with the same value and slope at the ends (:func:`soft_range`):
+    a hard clamp would leave every pixel pushed past an end at the range limit with no gradient to
+    bring it back, which is what a first version did (a negative ``b`` sent most of an image to
+    10 m for good).
 
     Args:
         min_depth_m, max_depth_m: the range of ρ.
@@ -120,9 +141,8 @@ class MetricHead(nn.Module):
     def forward(self, s: Tensor) -> tuple[Tensor, Tensor, Tensor]:
         """(B, 1, H, W) relative inverse depth -> (d̃, disp 1/m, depth_m), each (B, 1, H, W)."""
         d = self.normalise(s)
-        sigma = (self.a * d + self.b).clamp(0.0, 1.0)
-        disp, depth = disp_to_depth(sigma, self.min_depth_m, self.max_depth_m)
-        return d, disp, depth
+        disp = soft_range(self.a * d + self.b, 1.0 / self.max_depth_m, 1.0 / self.min_depth_m)
+        return d, disp, 1.0 / disp
 
 
 def relative_poses(T_world_cam: Tensor, ref: int) -> list[Tensor]:

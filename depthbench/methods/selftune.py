@@ -205,7 +205,11 @@ class _SelfTuneTask:
             out["distill"] = ssi_distillation_loss(mine, t_out, t_out > 0, trim=lw.ssi_trim, w_reg=lw.w_reg)
             total = total + lw.w_d * out["distill"]
         if lw.w_c > 0:
-            out["consistency"] = consistency_term(depth, depth_src, T_src_tgt, K, reproj.automask, mode=lw.c_mode)
+            # in metres, L_c would be dominated by (and explode on) depths beyond the range, where the
+            # head's soft continuation lets them go: it compares depths clipped to the range
+            clip = (cfg.min_depth_m, cfg.max_depth_m)
+            out["consistency"] = consistency_term(depth.clamp(*clip), [d.clamp(*clip) for d in depth_src], T_src_tgt,
+                                                  K, reproj.automask, mode=lw.c_mode)
             total = total + lw.w_c * out["consistency"]
         out["loss"] = total
         head = unwrap(self.nets["head"])

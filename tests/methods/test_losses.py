@@ -181,3 +181,16 @@ def test_photometric_loss_is_low_for_the_true_depth_and_pose_and_grows_with_a_wr
     losses = {s: photometric_terms(images, 1, depth * s, T, Kt, automask=False).loss.item() for s in (1.0, 1.1, 0.9)}
     assert losses[1.0] < 0.06
     assert losses[1.1] > 1.1 * losses[1.0] and losses[0.9] > 1.1 * losses[1.0], losses
+
+
+def test_soft_range_is_linear_inside_and_keeps_a_gradient_outside():
+    from depthbench.methods.selfsup import soft_range
+
+    sigma = torch.tensor([-2.0, -0.1, 0.0, 0.5, 1.0, 1.5], dtype=torch.float64, requires_grad=True)
+    disp = soft_range(sigma, 0.1, 10.0)
+    torch.testing.assert_close(disp[2:5], torch.tensor([0.1, 5.05, 10.0], dtype=torch.float64))
+    assert (disp > 0).all() and disp[0] < disp[1] < 0.1 and disp[5] > 10.0
+    disp.sum().backward()
+    assert (sigma.grad > 0).all()
+    torch.autograd.gradcheck(lambda x: soft_range(x, 0.1, 10.0), (torch.tensor([-0.3, 0.4, 1.2], dtype=torch.float64,
+                                                                                requires_grad=True),))

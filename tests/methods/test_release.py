@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 
 import pytest
+import torch
 
 from depthbench.methods.networks import load_pretrained
 from depthbench.methods.pretrain_teacher import HELDOUT_FIRST_SEED, check_quality
@@ -24,10 +25,18 @@ def test_release_network_matches_its_record(record_path, tmp_path):
     quality = check_quality(net, record, cache_dir=tmp_path)  # rendered afresh: the worlds as they are now
     for key, value in record["check"]["zero_shot"].items():
         assert quality[key] == pytest.approx(value, abs=2e-3), key
-    key = "lsq-inv" if record["space"] == "inverse" else "median"
-    # the relative network is far better than a constant depth once aligned, and far from metric
-    assert quality[f"{key}/abs_rel"] < 0.3 and quality[f"{key}/a1"] > 0.5
+    # with a least-squares scale and shift, the network is far better than a constant depth
+    constant = check_quality(_Constant(), record, cache_dir=tmp_path)
+    assert quality["lsq-inv/abs_rel"] < 0.8 * constant["lsq-inv/abs_rel"]
+    assert quality["lsq-inv/a1"] > constant["lsq-inv/a1"] + 0.1
+
+
+class _Constant(torch.nn.Module):
+    """A 'network' predicting the same value everywhere: the baseline any depth network must beat."""
+
+    def forward(self, image):
+        return torch.ones_like(image[:, :1])
 
 
 def test_every_release_network_is_there():
-    assert {p.stem for p in RELEASES} >= {"student"}
+    assert {p.stem for p in RELEASES} == {"teacher", "student", "teacher-depth"}

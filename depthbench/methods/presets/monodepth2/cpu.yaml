@@ -5,6 +5,7 @@ data:
 loop:
   epochs: 3
   batch_size: 4
-  lr: 0.0002
+  lr: 0.0001
+  grad_clip: 5.0
   max_steps_per_epoch: 80
   log_every: 5
