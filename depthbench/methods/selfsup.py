@@ -79,15 +79,22 @@ def is_grey(batch: dict) -> bool:
     return bool(flag.all()) if flag is not None else False
 
 
+#: How far outside [0, 1] σ may go in :func:`soft_range` (beyond, it is clamped): far enough for
+#: depths of ~1000 m and ~0.01 m, near enough that nothing overflows.
+SIGMA_RANGE = (-0.05, 1.5)
+
+
 def soft_range(sigma: Tensor, min_disp: float, max_disp: float) -> Tensor:
-    """``min_disp + (max_disp - min_disp) · σ`` on [0, 1], continued by exponentials (positive,
-    same value and slope at 0 and 1) below 0 and above 1, so that the gradient never vanishes.
+    """``min_disp + (max_disp - min_disp) · σ`` on [0, 1], continued below 0 and above 1 by
+    exponentials with the same value and slope at the ends (positive, smooth, with a gradient),
+    for σ within :data:`SIGMA_RANGE`.
 
     Args:
         sigma: any shape, unbounded.
     Returns:
-        disparity > 0 (1/m), same shape.
+        disparity > 0 (1/m), finite, same shape.
     """
+    sigma = sigma.clamp(*SIGMA_RANGE)
     k = max_disp - min_disp
     low = min_disp * torch.exp(k * sigma.clamp(max=0.0) / min_disp)
     high = max_disp * torch.exp(k * (sigma.clamp(min=1.0) - 1.0) / max_disp)
@@ -103,7 +110,7 @@ class MetricHead(nn.Module):
     or, with ``per_image``, each image's own min and max (the paper's literal normalisation,
     which removes all scale). Then ``σ = a · d̃ + b`` with learnable ``a, b`` (initially 1 and 0)
     and ``disp, depth = disp_to_depth(σ, min_depth_m, max_depth_m)`` for σ in [0, 1], continued
-    outside [0, 1] by exponentials with the same value and slope at the ends (:func:`soft_range`):
+    outside [0, 1] by exponentials with the same value and slope (:func:`soft_range`):
     a hard clamp would leave every pixel pushed past an end at the range limit with no gradient to
     bring it back, which is what a first version did (a negative ``b`` sent most of an image to
     10 m for good).
