@@ -253,6 +253,7 @@ def fit(
         random.setstate(state["rng_python"])
 
     last: dict[str, float] = {}
+    skipped = 0
     steps_per_epoch = len(loader) if config.max_steps_per_epoch <= 0 else min(len(loader), config.max_steps_per_epoch)
     for epoch in range(start_epoch, config.epochs):
         sampler.set_epoch(epoch)
@@ -267,13 +268,26 @@ def fit(
                 break
             losses = task.training_step(_to(batch, ctx.device), step)
             loss = losses["loss"]
-            if not torch.isfinite(loss):
-                raise FloatingPointError(f"non-finite loss at step {step}: {float(loss)}")
             optimizer.zero_grad(set_to_none=True)
+            if not torch.isfinite(loss):
+                # a non-finite batch is skipped (and counted); a run where it keeps happening fails
+                skipped += 1
+                if skipped > max(3, steps_per_epoch // 10):
+                    raise FloatingPointError(f"non-finite loss at step {step} ({skipped} batches skipped)")
+                step += 1
+                bar.update()
+                continue
             loss.backward()
-            if config.grad_clip > 0:
-                torch.nn.utils.clip_grad_norm_([p for g in optimizer.param_groups for p in g["params"]],
-                                               config.grad_clip)
+            params = [p for g in optimizer.param_groups for p in g["params"]]
+            norm = torch.nn.utils.clip_grad_norm_(params, config.grad_clip if config.grad_clip > 0 else float("inf"))
+            if not torch.isfinite(norm):  # a finite loss with a non-finite gradient: skip it too
+                optimizer.zero_grad(set_to_none=True)
+                skipped += 1
+                if skipped > max(3, steps_per_epoch // 10):
+                    raise FloatingPointError(f"non-finite gradient at step {step} ({skipped} batches skipped)")
+                step += 1
+                bar.update()
+                continue
             optimizer.step()
             last = {name: float(v.detach()) if torch.is_tensor(v) else float(v) for name, v in losses.items()}
             if ctx.is_main and run_writer is not None and step % config.log_every == 0:
@@ -303,7 +317,7 @@ def fit(
                 run_writer.flush_curves()
         if on_epoch_end is not None:
             on_epoch_end(epoch)
-    return {"epochs": config.epochs, "steps": step, "last": last}
+    return {"epochs": config.epochs, "steps": step, "last": last, "skipped_non_finite": skipped}
 
 
 def load_modules(run_dir: str | os.PathLike, modules: dict[str, nn.Module]) -> None:
