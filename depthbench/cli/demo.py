@@ -19,7 +19,7 @@ import argparse
 
 HELP = "run the end-to-end demo on the embedded synthetic world (synth, prepare, every method, report)"
 EXAMPLES = """\
-  depthbench demo                       # about 20 minutes on two cores; tables in leaderboards/
+  depthbench demo                       # about 35 minutes on two cores (13 once the native data exist)
   depthbench demo --quick --out demo-quick --leaderboards demo-quick/leaderboards
 """
 
@@ -42,7 +42,7 @@ RELEASE_NAMES = ("teacher", "student", "teacher-depth")
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", default="demo-out", help="working folder: native/, data/, runs/ (default demo-out)")
     parser.add_argument("--leaderboards", default="leaderboards", help="where the report goes (default leaderboards)")
-    parser.add_argument("--quick", action="store_true", help="EuRoC only, fewer frames and runs (about 5 minutes)")
+    parser.add_argument("--quick", action="store_true", help="EuRoC only, fewer frames and runs")
     parser.add_argument("--frames", type=int, help="frames per synthetic sequence (default 120; quick 48)")
     parser.add_argument("--jobs", type=int, default=2, help="jobs run at once (default 2)")
     parser.add_argument("--data-only", action="store_true", help="stop after synth and prepare")

@@ -269,22 +269,20 @@ def fit(
             losses = task.training_step(_to(batch, ctx.device), step)
             loss = losses["loss"]
             optimizer.zero_grad(set_to_none=True)
-            if not torch.isfinite(loss):
-                # a non-finite batch is skipped (and counted); a run where it keeps happening fails
-                skipped += 1
-                if skipped > max(3, steps_per_epoch // 10):
-                    raise FloatingPointError(f"non-finite loss at step {step} ({skipped} batches skipped)")
-                step += 1
-                bar.update()
-                continue
-            loss.backward()
-            params = [p for g in optimizer.param_groups for p in g["params"]]
-            norm = torch.nn.utils.clip_grad_norm_(params, config.grad_clip if config.grad_clip > 0 else float("inf"))
-            if not torch.isfinite(norm):  # a finite loss with a non-finite gradient: skip it too
+            finite = bool(torch.isfinite(loss))
+            if finite:
+                loss.backward()
+                params = [p for g in optimizer.param_groups for p in g["params"]]
+                max_norm = config.grad_clip if config.grad_clip > 0 else float("inf")
+                norm = torch.nn.utils.clip_grad_norm_(params, max_norm)
+                finite = bool(torch.isfinite(norm))
+            if not finite:
+                # a batch with a non-finite loss or gradient is skipped (and counted); a run where it
+                # keeps happening fails
                 optimizer.zero_grad(set_to_none=True)
                 skipped += 1
                 if skipped > max(3, steps_per_epoch // 10):
-                    raise FloatingPointError(f"non-finite gradient at step {step} ({skipped} batches skipped)")
+                    raise FloatingPointError(f"non-finite loss or gradient at step {step} ({skipped} batches skipped)")
                 step += 1
                 bar.update()
                 continue

@@ -113,7 +113,8 @@ def _figures(entries: list[Entry], folder: Path) -> list[Path]:
         written += figures.training_curves(selftune or [e for e in group if e.runs[0].curves()],
                                            folder / f"curves_{name}")
         written += figures.error_vs_depth(main, folder / f"error_vs_depth_{name}")
-        for e in main:
+        # the paper's Fig. 5 shows the proposed method's cloud: SelfTune's where there is one
+        for e in [e for e in main if e.method == "selftune"] or main[:1]:
             written += figures.cloud_for_run(e.runs[0], folder / f"cloud_{slug(e.runs[0].run_id)}")
     return written
 

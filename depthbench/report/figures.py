@@ -24,7 +24,7 @@ __all__ = ["qualitative_grid", "training_curves", "error_vs_depth", "fuse_point_
 #: The one colormap of every depth panel; invalid / missing pixels are grey.
 DEPTH_CMAP = "magma_r"
 INVALID_GREY = (0.6, 0.6, 0.6, 1.0)
-MAX_CLOUD_POINTS = 200_000
+MAX_CLOUD_POINTS = 60_000
 _DPI = 120
 
 

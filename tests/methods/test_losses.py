@@ -195,3 +195,22 @@ def test_soft_range_is_linear_inside_and_keeps_a_gradient_outside():
     assert (sigma.grad[:6] > 0).all() and sigma.grad[6] == 0 and sigma.grad[7] == 0
     torch.autograd.gradcheck(lambda x: soft_range(x, 0.1, 10.0),
                              (torch.tensor([-0.03, 0.4, 1.2], dtype=torch.float64, requires_grad=True),))
+
+
+def test_loop_skips_non_finite_batches_and_fails_when_they_persist(tmp_path):
+    from depthbench.methods.training import LoopConfig, NetworkTask, fit
+
+    class Task(NetworkTask):
+        def __init__(self, bad_steps):
+            super().__init__(None, torch.nn.Linear(1, 1))
+            self.bad = bad_steps
+
+        def training_step(self, batch, step):
+            y = self.nets["network"](batch["x"]).mean()
+            return {"loss": y * float("nan") if step in self.bad else y}
+
+    data = [{"x": torch.ones(1)} for _ in range(40)]
+    out = fit(Task({3}), data, LoopConfig(epochs=1, batch_size=1), tmp_path, progress=False)
+    assert out["skipped_non_finite"] == 1 and out["steps"] == 40
+    with pytest.raises(FloatingPointError, match="non-finite loss or gradient"):
+        fit(Task(set(range(5, 40))), data, LoopConfig(epochs=1, batch_size=1), tmp_path / "b", progress=False)
