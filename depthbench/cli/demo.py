@@ -19,7 +19,7 @@ import argparse
 
 HELP = "run the end-to-end demo on the embedded synthetic world (synth, prepare, every method, report)"
 EXAMPLES = """\
-  depthbench demo                       # about 35 minutes on two cores (13 once the native data exist)
+  depthbench demo                       # about 35 minutes on two cores (8 once the native data exist)
   depthbench demo --quick --out demo-quick --leaderboards demo-quick/leaderboards
 """
 
