@@ -105,7 +105,7 @@ def _missing_release() -> list[str]:
     return missing
 
 
-def _pretrain_missing(missing: list[str], out, jobs) -> list[tuple[str, list[str]]]:
+def _pretrain_missing(missing: list[str], out) -> list[tuple[str, list[str]]]:
     from depthbench.methods.pretrain_teacher import default_cache_dir
 
     cache = default_cache_dir() / "pretrained"
@@ -160,7 +160,7 @@ def run(args: argparse.Namespace) -> int:
     if missing:
         print(f"no release checkpoint for {', '.join(missing)}: pretraining (this takes long; 'make teacher' "
               "regenerates the committed ones)")
-        timings["pretrain"] = _run_stage("pretrain", _pretrain_missing(missing, out, args.jobs), args.jobs)
+        timings["pretrain"] = _run_stage("pretrain", _pretrain_missing(missing, out), args.jobs)
     for label, jobs in zip(("synth", "prepare", "methods"), stages):
         if label == "methods" and args.data_only:
             break

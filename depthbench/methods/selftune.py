@@ -218,7 +218,7 @@ class _SelfTuneTask:
 
 
 @torch.no_grad()
-def student_statistics(student: nn.Module, cfg: SelfTuneConfig, train_paths, pose_source) -> tuple[float, float]:
+def student_statistics(student: nn.Module, cfg: SelfTuneConfig, train_paths) -> tuple[float, float]:
     """Robust min and max (``norm.low_q``, ``norm.high_q`` quantiles) of the student's output over
     ``norm.stat_frames`` training frames spread over the training sequences."""
     from depthbench.datasets.loader import SnippetDataset
@@ -274,7 +274,7 @@ class SelfTune:
         seed_everything(cfg.loop.seed)
         student, head, teacher = self.build(cfg)
         if cfg.norm.mode == "frozen":
-            head.set_statistics(*student_statistics(student, cfg, data.train, data.pose_source))
+            head.set_statistics(*student_statistics(student, cfg, data.train))
         train = training_set(data, cfg.data)
         task = _SelfTuneTask(cfg, student, head, teacher, ref=1)
 
