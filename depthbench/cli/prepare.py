@@ -49,6 +49,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--scale", type=float, help="metric scale for up-to-scale reconstructions (colmap)")
     parser.add_argument("--preset", help="synthetic only: tiny | demo | full")
     parser.add_argument("--seed", type=int, help="synthetic only: world seed offset")
+    parser.add_argument("--frames", type=int, help="synthetic only: frames per sequence (replaces the preset's)")
     parser.add_argument("--force", action="store_true", help="overwrite existing sequence files")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
 
@@ -71,11 +72,11 @@ def run(args: argparse.Namespace) -> int:
 
     adapter = DATASETS.get(args.dataset)()
     if hasattr(adapter, "configure"):
-        adapter.configure(preset=args.preset, seed=args.seed)
-    elif args.preset is not None or args.seed is not None:
+        adapter.configure(preset=args.preset, seed=args.seed, frames=args.frames)
+    elif args.preset is not None or args.seed is not None or args.frames is not None:
         from depthbench.core.errors import InputError
 
-        raise InputError(None, f"--preset and --seed apply to 'prepare synthetic' only, not {args.dataset}")
+        raise InputError(None, f"--preset, --seed and --frames apply to 'prepare synthetic' only, not {args.dataset}")
     if args.src is None and getattr(adapter, "needs_src", True):
         print(adapter.help_text)
         print(f"\nThen: depthbench prepare {args.dataset} --src PATH --out ROOT")

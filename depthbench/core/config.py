@@ -70,12 +70,14 @@ def parse_overrides(overrides: list[str] | tuple[str, ...]) -> dict:
     return out
 
 
-def merge(base: dict, update: dict) -> dict:
-    """Recursive dict merge; ``update`` wins."""
+def merge(base: dict, update: dict, *, clear_empty: bool = True) -> dict:
+    """Recursive dict merge; ``update`` wins. With ``clear_empty``, an empty mapping in
+    ``update`` replaces the mapping it meets (``--set student.args={}`` clears them) instead of
+    merging into it."""
     out = dict(base)
     for key, value in update.items():
-        if isinstance(value, dict) and isinstance(out.get(key), dict):
-            out[key] = merge(out[key], value)
+        if isinstance(value, dict) and isinstance(out.get(key), dict) and (value or not clear_empty):
+            out[key] = merge(out[key], value, clear_empty=clear_empty)
         else:
             out[key] = value
     return out
@@ -99,7 +101,7 @@ def from_dict(cls: type[C], data: dict, *, where: str = "config") -> C:
             # a partial mapping overrides the field's own default, not the nested class's defaults
             default = _field_default(fields[name])
             if default is not None:
-                value = merge(to_dict(default), value)
+                value = merge(to_dict(default), value, clear_empty=False)
         kwargs[name] = _coerce(tp, value, f"{where}.{name}")
     try:
         return cls(**kwargs)

@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
+from depthbench.core.errors import ConfigError
 from depthbench.datasets.adapter import Adapter, NativeSequence, PoseSource, PrepareOptions, SourceSequence
 from depthbench.datasets.format import ImuData
 from depthbench.geometry.cameras import PinholeCamera
@@ -78,13 +79,19 @@ class SyntheticAdapter(Adapter):
     def __init__(self):
         self.preset = "demo"
         self.seed = 0
+        self.frames: int | None = None
 
-    def configure(self, *, preset: str | None = None, seed: int | None = None) -> None:
-        """``--preset`` (tiny | demo | full) and ``--seed`` (added to every world seed)."""
+    def configure(self, *, preset: str | None = None, seed: int | None = None, frames: int | None = None) -> None:
+        """``--preset`` (tiny | demo | full), ``--seed`` (added to every world seed) and
+        ``--frames`` (frames per sequence, replacing the preset's length)."""
         if preset is not None:
             self.preset = preset
         if seed is not None:
             self.seed = seed
+        if frames is not None:
+            if frames < 2:
+                raise ConfigError(f"--frames must be >= 2, got {frames}")
+            self.frames = frames
 
     def _specs(self):
         from dataclasses import replace
@@ -93,6 +100,8 @@ class SyntheticAdapter(Adapter):
 
         for dataset in DATASETS:
             for spec in sequence_specs(dataset, self.preset):
+                if self.frames is not None:
+                    spec = replace(spec, duration_s=(self.frames - 1) / spec.camera_rate_hz)
                 yield dataset, (replace(spec, seed=spec.seed + self.seed) if self.seed else spec)
 
     def discover(self, src: Path | None) -> list[SourceSequence]:

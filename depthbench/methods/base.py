@@ -218,7 +218,8 @@ def networks_of(cfg_dict: dict) -> dict[str, dict]:
 def train_and_evaluate(*, method: str, cfg: Any, run_dir: Path, data, task=None, train_set=None,
                        predictor: Any, ablation: str = "full", scalings: tuple[str, ...] = ("none", "median"),
                        primary: str = "none", sparse_source: str | None = None, extra: dict | None = None,
-                       resume: bool = False, progress: bool = True, preset: str | None = None) -> dict:
+                       resume: bool = False, progress: bool = True, preset: str | None = None,
+                       depth_range: tuple[float, float] | None = None, oracle_depth: bool = False) -> dict:
     """The skeleton every method's ``run`` shares.
 
     Saves the effective config (and the preset), trains ``task`` on ``train_set`` with the shared
@@ -233,13 +234,19 @@ def train_and_evaluate(*, method: str, cfg: Any, run_dir: Path, data, task=None,
             (called after training).
         sparse_source: the sparse source the method reads (None: it reads none).
         extra: more summary fields; a callable is called after training (for learned values).
+        depth_range: (min_depth_m, max_depth_m) of a metric predictor: the summary's
+            ``prediction_range`` says how much of the prediction sits at the bounds (and the
+            headline warns above 5 %).
+        oracle_depth: the predictor reads GT depth (an oracle network): it gets ``depth_m``.
     Returns:
         ``{"headline": str, "results": {scaling: EvalResult}}``.
     """
+    import numpy as np
+
     from depthbench.core.config import to_dict
     from depthbench.core.runs import RunWriter
     from depthbench.datasets.format import Sequence
-    from depthbench.methods.evaluation import evaluate_and_record
+    from depthbench.methods.evaluation import bounds_warning, count_at_bounds, evaluate_and_record, range_report
     from depthbench.methods.training import dist_context, fit
 
     run_dir = Path(run_dir)
@@ -257,11 +264,23 @@ def train_and_evaluate(*, method: str, cfg: Any, run_dir: Path, data, task=None,
             fit(task, train_set, cfg.loop, run_dir, run_writer=writer, resume=resume, progress=progress, ctx=ctx)
             for m in task.modules().values():
                 m.eval()
-        results = evaluate_and_record(predictor(), data.test, dataset=cfg.data.dataset, writer=writer,
+        predict = predictor()
+        counts = np.zeros(3, np.int64)
+        if depth_range is not None:
+            inner = predict
+
+            def predict(images, K, extras):
+                out = inner(images, K, extras)
+                counts[:] += count_at_bounds(out, *depth_range)
+                return out
+
+        results = evaluate_and_record(predict, data.test, dataset=cfg.data.dataset, writer=writer,
                                       size=cfg.data.resize, scalings=tuple(scalings), primary=primary,
                                       eval_stride=cfg.data.eval_stride, sparse_source=sparse_source,
-                                      device=ctx.device)
+                                      device=ctx.device, oracle_depth=oracle_depth)
         fields = extra() if callable(extra) else dict(extra or {})
+        if depth_range is not None:
+            fields["prediction_range"] = range_report(counts, *depth_range)
         sparse_gt = None
         if sparse_source is not None:
             sparse_gt = Sequence(data.test[0]).sparse_info(sparse_source)["gt_derived"]
@@ -296,11 +315,14 @@ def train_and_evaluate(*, method: str, cfg: Any, run_dir: Path, data, task=None,
     main = results.get(primary) or next(iter(results.values()))
     m = main.summary["metrics"]
     headline = f"abs_rel {m['abs_rel']['mean']:.3f}, rmse {m['rmse']['mean']:.3f} m ({main.scaling})"
+    warning = bounds_warning(fields.get("prediction_range", {}))
     if "none" in results and primary != "none":
         headline += f"; unscaled abs_rel {results['none'].summary['metrics']['abs_rel']['mean']:.3f}"
     if "median" in results:
         ratio = results["median"].summary["scale"].get("median")
         headline += f"; median ratio {ratio:.3f}" if isinstance(ratio, float) else ""
+    if warning:
+        headline += f"; {warning}"
     return {"headline": headline, "results": results}
 
 

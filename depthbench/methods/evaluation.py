@@ -19,7 +19,8 @@ from depthbench.datasets.format import Sequence
 from depthbench.datasets.loader import SnippetDataset
 from depthbench.metrics import combine_results, evaluate, protocol_for
 
-__all__ = ["Predictor", "predict_sequence", "evaluate_and_record", "SAMPLES_PER_RUN", "CLOUD_FRAMES"]
+__all__ = ["Predictor", "predict_sequence", "evaluate_and_record", "SAMPLES_PER_RUN", "CLOUD_FRAMES",
+           "count_at_bounds", "range_report", "bounds_warning", "BOUNDS_WARNING_FRACTION"]
 
 #: Predictor signature: (images (B, 3, h, w) float32 in [0, 1], K (B, 3, 3) float32 pixels,
 #: extras dict of batch tensors) -> (B, h, w) float32 depth in metres (> 0 where predicted).
@@ -29,23 +30,62 @@ Predictor = Callable[[torch.Tensor, torch.Tensor, dict], torch.Tensor]
 SAMPLES_PER_RUN = 4
 #: Consecutive-ish test frames whose predictions are kept to fuse the metric point cloud.
 CLOUD_FRAMES = 24
+#: A prediction with more than this fraction of its pixels at the depth bounds is reported: the
+#: model is pinned at its range (e.g. a scale far off), whatever its metrics say.
+BOUNDS_WARNING_FRACTION = 0.05
+#: Relative tolerance of "at a bound".
+BOUNDS_TOLERANCE = 1e-4
+
+
+def count_at_bounds(depth_m: np.ndarray | torch.Tensor, min_depth_m: float, max_depth_m: float) -> np.ndarray:
+    """``[predicted pixels, at min_depth_m, at max_depth_m]`` (int64) of a prediction.
+
+    Args:
+        depth_m: any shape, metres; pixels <= 0 or non-finite are not predicted (not counted).
+    """
+    d = depth_m.detach().cpu().numpy() if isinstance(depth_m, torch.Tensor) else np.asarray(depth_m)
+    ok = np.isfinite(d) & (d > 0)
+    return np.array([ok.sum(), (ok & (d <= min_depth_m * (1 + BOUNDS_TOLERANCE))).sum(),
+                     (ok & (d >= max_depth_m * (1 - BOUNDS_TOLERANCE))).sum()], np.int64)
+
+
+def range_report(counts: np.ndarray, min_depth_m: float, max_depth_m: float) -> dict:
+    """The ``prediction_range`` summary field from :func:`count_at_bounds` totals."""
+    n, low, high = (int(x) for x in counts)
+    fraction = (low + high) / n if n else 0.0
+    return {"min_depth_m": float(min_depth_m), "max_depth_m": float(max_depth_m), "pixels": n,
+            "at_min_fraction": low / n if n else 0.0, "at_max_fraction": high / n if n else 0.0,
+            "at_bounds_fraction": fraction, "warning": fraction > BOUNDS_WARNING_FRACTION}
+
+
+def bounds_warning(report: dict) -> str | None:
+    """One line when a :func:`range_report` says the prediction is pinned at its bounds, else None."""
+    if not report.get("warning"):
+        return None
+    return (f"WARNING: {100 * report['at_bounds_fraction']:.1f} % of predicted pixels are at the depth bounds "
+            f"({100 * report['at_min_fraction']:.1f} % at {report['min_depth_m']:g} m, "
+            f"{100 * report['at_max_fraction']:.1f} % at {report['max_depth_m']:g} m): the metric scale is "
+            "not trustworthy")
 
 
 @torch.no_grad()
 def predict_sequence(predict: Predictor, path: Path, *, size: tuple[int, int] | None, frames: np.ndarray,
                      sparse_source: str | None = None, batch: int = 8,
-                     device: torch.device | str = "cpu") -> np.ndarray:
+                     device: torch.device | str = "cpu", with_depth: bool = False) -> np.ndarray:
     """(n, h, w) float32 predicted depth (metres) of ``frames`` of one sequence.
 
-    The images, K and extras are given to ``predict`` on ``device`` (where its networks are).
+    The images, K and extras are given to ``predict`` on ``device`` (where its networks are);
+    ``with_depth`` adds the GT depth to the extras (``"depth_m"``, (B, 1, h, w)), for oracles.
     """
-    ds = SnippetDataset([path], offsets=(0,), sparse_source=sparse_source, size=size, candidates=[frames])
+    ds = SnippetDataset([path], offsets=(0,), sparse_source=sparse_source, size=size, candidates=[frames],
+                        with_depth=with_depth)
     out = []
     for start in range(0, len(ds), batch):
         items = [ds[k] for k in range(start, min(len(ds), start + batch))]
         images = torch.stack([it["images"][0] for it in items]).to(device)
         K = torch.stack([it["K"] for it in items]).to(device)
-        extras = {k: torch.stack([it[k] for it in items]).to(device) for k in ("sparse_depth_m",) if k in items[0]}
+        extras = {k: torch.stack([it[k] for it in items]).to(device) for k in ("sparse_depth_m", "depth_m")
+                  if k in items[0]}
         out.append(predict(images, K, extras).float().cpu().numpy())
     return np.concatenate(out) if out else np.zeros((0, 1, 1), np.float32)
 
@@ -53,11 +93,13 @@ def predict_sequence(predict: Predictor, path: Path, *, size: tuple[int, int] | 
 def evaluate_and_record(predict: Predictor, test_paths: list[Path], *, dataset: str, writer,
                         size: tuple[int, int] | None, scalings: tuple[str, ...] = ("none", "median"),
                         primary: str = "none", eval_stride: int = 1, sparse_source: str | None = None,
-                        pose_source_for_cloud: str = "gt", device: torch.device | str = "cpu") -> dict:
+                        pose_source_for_cloud: str = "gt", device: torch.device | str = "cpu",
+                        oracle_depth: bool = False) -> dict:
     """Predict every test frame that has GT (on ``device``), score it under each scaling, write the results.
 
     Test sequences without GT depth (users' own recordings) are not scored; when none has GT the
-    result is empty (the run is trained but not scored).
+    result is empty (the run is trained but not scored). ``oracle_depth`` gives the predictor
+    each frame's GT depth (``extras["depth_m"]``): oracle networks only.
 
     Returns:
         ``{scaling: EvalResult}``; the results are also given to ``writer`` (a RunWriter), with
@@ -71,7 +113,8 @@ def evaluate_and_record(predict: Predictor, test_paths: list[Path], *, dataset: 
     for k, path in enumerate(scored):
         seq = Sequence(path)
         frames = np.arange(0, seq.num_frames, eval_stride)
-        pred = predict_sequence(predict, path, size=size, frames=frames, sparse_source=sparse_source, device=device)
+        pred = predict_sequence(predict, path, size=size, frames=frames, sparse_source=sparse_source, device=device,
+                                with_depth=oracle_depth)
         gt = seq.read_depth(frames)
         keep = set(frames[np.linspace(0, len(frames) - 1, min(SAMPLES_PER_RUN, len(frames))).astype(int)].tolist()) \
             if k == 0 else set()

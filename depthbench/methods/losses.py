@@ -131,8 +131,15 @@ def min_reprojection_loss(
     sources: list[Tensor] | None = None,
     *,
     alpha: float = 0.85,
+    every_pixel: bool = False,
 ) -> ReprojectionResult:
     """monodepth2's per-pixel minimum reprojection with auto-masking.
+
+    With ``every_pixel`` (and auto-masking), the loss is monodepth2's own form: the mean over
+    *every* pixel of min(reprojection errors, identity errors), so a pixel that no warp explains
+    (out of bounds in every source, or auto-masked) costs its identity error. Without it, such
+    pixels leave the mean, and a depth that pushes hard pixels out of view or into the auto-mask
+    lowers the loss: a pull on the scale that the photometric signal does not justify.
 
     Args:
         target: (B, C, H, W) target image in [0, 1].
@@ -141,6 +148,7 @@ def min_reprojection_loss(
             in front); invalid warps never win the minimum.
         sources: S tensors (B, C, H, W) un-warped source images for auto-masking, or None to
             disable it.
+        every_pixel: average over every pixel, unexplained ones at their identity error (above).
     Returns:
         :class:`ReprojectionResult`.
     """
@@ -158,6 +166,9 @@ def min_reprojection_loss(
         automask = error < identity
         used = used & automask
     safe = torch.where(used, error, torch.zeros_like(error))
+    if sources is not None and every_pixel:
+        per_pixel = torch.where(used, error, identity - AUTOMASK_TIE_BREAK)
+        return ReprojectionResult(per_pixel.mean(), error, used, automask, best)
     return ReprojectionResult(masked_mean(safe, used), error, used, automask, best)
 
 

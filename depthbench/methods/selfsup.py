@@ -11,6 +11,7 @@
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import torch
@@ -24,6 +25,11 @@ from depthbench.methods.networks.official import OFFICIAL_PREFIX, official_check
 
 __all__ = [
     "soft_range",
+    "soft_clamp",
+    "HEADS",
+    "needs_gt_depth",
+    "relative_inverse",
+    "search_head_affine",
     "is_grey",
     "MetricHead",
     "relative_poses",
@@ -139,12 +145,34 @@ def is_grey(batch: dict) -> bool:
 #: How far outside [0, 1] σ may go in :func:`soft_range` (beyond, it is clamped): far enough for
 #: depths of ~1000 m and ~0.01 m, near enough that nothing overflows.
 SIGMA_RANGE = (-0.05, 1.5)
+#: How far :func:`soft_clamp` continues below and above its range, in units of the end value
+#: (``lo · e^-5`` ... ``hi · e^3``): a gradient everywhere, no overflow.
+SOFT_EXPONENTS = (-5.0, 3.0)
+#: The metric head's parametrisations (:class:`MetricHead`).
+HEADS = ("inverse-affine", "sigma")
+
+
+def soft_clamp(x: Tensor, lo: float, hi: float) -> Tensor:
+    """``x`` on [lo, hi], continued below ``lo`` by ``lo · exp((x - lo) / lo)`` and above ``hi``
+    by ``hi · exp((x - hi) / hi)``: the same value and slope at the ends, positive, smooth, with a
+    gradient everywhere (the exponents are limited to :data:`SOFT_EXPONENTS`).
+
+    Args:
+        x: any shape, unbounded (e.g. a disparity in 1/m).
+        lo, hi: the range, 0 < lo < hi.
+    Returns:
+        positive, finite, same shape and dtype.
+    """
+    e_lo, e_hi = SOFT_EXPONENTS
+    low = lo * torch.exp(((x - lo) / lo).clamp(e_lo, 0.0))
+    high = hi * torch.exp(((x - hi) / hi).clamp(0.0, e_hi))
+    return torch.where(x < lo, low, torch.where(x > hi, high, x))
 
 
 def soft_range(sigma: Tensor, min_disp: float, max_disp: float) -> Tensor:
     """``min_disp + (max_disp - min_disp) · σ`` on [0, 1], continued below 0 and above 1 by
-    exponentials with the same value and slope at the ends (positive, smooth, with a gradient),
-    for σ within :data:`SIGMA_RANGE`.
+    exponentials with the same value and slope at the ends (:func:`soft_clamp`), for σ within
+    :data:`SIGMA_RANGE`.
 
     Args:
         sigma: any shape, unbounded.
@@ -152,11 +180,7 @@ def soft_range(sigma: Tensor, min_disp: float, max_disp: float) -> Tensor:
         disparity > 0 (1/m), finite, same shape.
     """
     sigma = sigma.clamp(*SIGMA_RANGE)
-    k = max_disp - min_disp
-    low = min_disp * torch.exp(k * sigma.clamp(max=0.0) / min_disp)
-    high = max_disp * torch.exp(k * (sigma.clamp(min=1.0) - 1.0) / max_disp)
-    mid = min_disp + k * sigma.clamp(0.0, 1.0)
-    return torch.where(sigma < 0, low, torch.where(sigma > 1, high, mid))
+    return soft_clamp(min_disp + (max_disp - min_disp) * sigma, min_disp, max_disp)
 
 
 class MetricHead(nn.Module):
@@ -165,26 +189,45 @@ class MetricHead(nn.Module):
     ``d̃ = (s - lo) / (hi - lo)`` with ``lo, hi`` either frozen statistics (robust quantiles of
     the pretrained network's output over the training split, set once by :meth:`set_statistics`)
     or, with ``per_image``, each image's own min and max (the paper's literal normalisation,
-    which removes all scale). Then ``σ = a · d̃ + b`` with learnable ``a, b`` (initially 1 and 0)
-    and ``disp, depth = disp_to_depth(σ, min_depth_m, max_depth_m)`` for σ in [0, 1], continued
-    outside [0, 1] by exponentials with the same value and slope (:func:`soft_range`):
-    a hard clamp would leave every pixel pushed past an end at the range limit with no gradient to
-    bring it back, which is what a first version did (a negative ``b`` sent most of an image to
-    10 m for good).
+    which removes all scale). Then, with learnable ``a, b``:
+
+    - ``inverse-affine`` (default): ``disp = e^a · (d̃ + b)`` 1/m. ``e^a`` is the metric scale
+      itself (depth scales by ``e^-a``) and ``b`` the relative shift, so the two are nearly
+      decoupled and a step in ``a`` is a relative step in scale at every scale.
+    - ``sigma``: the paper's ``disp_to_depth(a · d̃ + b)``, ``disp = min_disp + (max_disp -
+      min_disp) · σ``: here scale and shift are entangled with the depth range (at ``a = 1,
+      b = 0`` the depths span [min_depth, max_depth] whatever the scene).
+
+    In training the disparity is kept in [1/max_depth, 1/min_depth] by a smooth continuation
+    (:func:`soft_clamp`; a hard clamp would leave every pixel pushed past an end with no gradient
+    to bring it back); at inference (``clamp=True``) it is clamped hard, so predictions never
+    leave [min_depth_m, max_depth_m].
 
     Args:
-        min_depth_m, max_depth_m: the range of ρ.
+        min_depth_m, max_depth_m: the range of the depth.
         per_image: per-image min-max instead of frozen statistics.
-        learn_affine: make ``a, b`` trainable (else fixed at 1, 0).
+        learn_affine: make ``a, b`` trainable (else fixed at their initial values).
+        parametrisation: one of :data:`HEADS`.
     """
 
-    def __init__(self, min_depth_m: float, max_depth_m: float, *, per_image: bool = False, learn_affine: bool = True):
+    def __init__(self, min_depth_m: float, max_depth_m: float, *, per_image: bool = False, learn_affine: bool = True,
+                 parametrisation: str = "inverse-affine"):
         super().__init__()
+        if parametrisation not in HEADS:
+            raise ConfigError(f"metric head {parametrisation!r}: expected one of {', '.join(HEADS)}")
         self.min_depth_m, self.max_depth_m, self.per_image = float(min_depth_m), float(max_depth_m), per_image
-        self.a = nn.Parameter(torch.ones(()), requires_grad=learn_affine)
+        self.parametrisation = parametrisation
+        # initially both span the same disparities: [0, 1/min_depth] for d̃ in [0, 1]
+        a0 = 1.0 if parametrisation == "sigma" else math.log(1.0 / self.min_depth_m)
+        self.a = nn.Parameter(torch.full((), a0), requires_grad=learn_affine)
         self.b = nn.Parameter(torch.zeros(()), requires_grad=learn_affine)
         self.register_buffer("stat_lo", torch.zeros(()))
         self.register_buffer("stat_hi", torch.ones(()))
+
+    @property
+    def disp_range(self) -> tuple[float, float]:
+        """(1 / max_depth_m, 1 / min_depth_m)."""
+        return 1.0 / self.max_depth_m, 1.0 / self.min_depth_m
 
     def set_statistics(self, lo: float, hi: float) -> None:
         """Freeze the normalisation statistics (hi > lo)."""
@@ -192,6 +235,21 @@ class MetricHead(nn.Module):
             raise ValueError(f"normalisation statistics need hi > lo, got {lo}, {hi}")
         self.stat_lo.fill_(lo)
         self.stat_hi.fill_(hi)
+
+    @torch.no_grad()
+    def set_affine(self, a: float, b: float) -> None:
+        """Set the affine parameters (e.g. from :func:`search_head_affine`)."""
+        self.a.fill_(a)
+        self.b.fill_(b)
+
+    def describe(self) -> dict:
+        """The head's state, for run summaries: parametrisation, statistics, ``a``, ``b`` and, for
+        ``inverse-affine``, the disparity scale ``e^a``."""
+        out = {"head": self.parametrisation, "stat_lo": float(self.stat_lo), "stat_hi": float(self.stat_hi),
+               "a": float(self.a.detach()), "b": float(self.b.detach())}
+        if self.parametrisation == "inverse-affine":
+            out["disp_scale"] = float(torch.exp(self.a.detach()))
+        return out
 
     def normalise(self, s: Tensor) -> Tensor:
         """(B, 1, H, W) relative inverse depth -> d̃ (B, 1, H, W)."""
@@ -202,11 +260,113 @@ class MetricHead(nn.Module):
             return (s - lo) / span
         return (s - self.stat_lo) / (self.stat_hi - self.stat_lo)
 
-    def forward(self, s: Tensor) -> tuple[Tensor, Tensor, Tensor]:
-        """(B, 1, H, W) relative inverse depth -> (d̃, disp 1/m, depth_m), each (B, 1, H, W)."""
+    def raw_disparity(self, d: Tensor, a: Tensor, b: Tensor) -> Tensor:
+        """The disparity (1/m) of normalised ``d`` under affine ``a, b`` before any clamp
+        (broadcasting: ``a, b`` may be (G, 1, 1, 1) for a batch of candidate affines)."""
+        lo, hi = self.disp_range
+        if self.parametrisation == "sigma":
+            return lo + (hi - lo) * (a * d + b).clamp(*SIGMA_RANGE)
+        return torch.exp(a) * (d + b)
+
+    def forward(self, s: Tensor, *, clamp: bool = False) -> tuple[Tensor, Tensor, Tensor]:
+        """(B, 1, H, W) relative inverse depth -> (d̃, disp 1/m, depth_m), each (B, 1, H, W).
+
+        Args:
+            clamp: clamp hard to the depth range (inference); else the smooth continuation.
+        """
         d = self.normalise(s)
-        disp = soft_range(self.a * d + self.b, 1.0 / self.max_depth_m, 1.0 / self.min_depth_m)
+        x = self.raw_disparity(d, self.a, self.b)
+        lo, hi = self.disp_range
+        disp = x.clamp(lo, hi) if clamp else soft_clamp(x, lo, hi)
         return d, disp, 1.0 / disp
+
+
+def needs_gt_depth(net: nn.Module | None) -> bool:
+    """True when ``net`` (or the module a wrapper holds) is an oracle that reads GT depth."""
+    while net is not None and hasattr(net, "module") and isinstance(net.module, nn.Module):
+        net = net.module
+    return bool(getattr(net, "needs_gt_depth", False))
+
+
+def relative_inverse(net: nn.Module, images: Tensor, size: tuple[int, int], *,
+                     gt_depth_m: Tensor | None = None) -> Tensor:
+    """A relative network's output for ``images`` seen at ``size``.
+
+    Args:
+        images: (B, 3, H, W) float RGB in [0, 1].
+        size: (h, w) the network's input size.
+        gt_depth_m: (B, 1, H', W') float32 GT depth in metres, 0 = invalid: given to an oracle
+            network (:func:`needs_gt_depth`), required for one, ignored by the others.
+    Returns:
+        (B, 1, h, w) relative inverse depth (or depth, for a depth-space network).
+    """
+    x = resize_images(images, size)
+    if needs_gt_depth(net):
+        if gt_depth_m is None:
+            raise ConfigError("an oracle network needs the frames' GT depth, which these data do not provide")
+        return net(x, gt_depth_m=gt_depth_m)
+    return net(x)
+
+
+#: Disparity scales ``e^a`` and shifts ``b`` tried first by :func:`search_head_affine`: scales
+#: from 0.02 to 20 1/m (median depths of ~100 m down to ~0.1 m), shifts from none to a
+#: near-constant disparity.
+SEARCH_SCALES = tuple(float(x) for x in torch.logspace(math.log10(0.02), math.log10(20.0), 10).tolist())
+SEARCH_SHIFTS = (0.0, 0.1, 0.4, 1.5)
+#: Refinement levels after the grid, each trying 5 scales x 3 shifts around the best so far with
+#: half the previous steps.
+SEARCH_LEVELS = 4
+
+
+@torch.no_grad()
+def search_head_affine(head: MetricHead, batches: list[dict], photometric) -> dict:
+    """Set an ``inverse-affine`` head's ``a, b`` to the grid point of least photometric loss.
+
+    Gradient descent from an arbitrary start finds the metric scale slowly, and a wrong start
+    can settle where the photometric loss is flat (everything at the far bound). The loss as a
+    function of ``(a, b)`` is cheap to evaluate on a few training snippets: a coarse grid
+    (:data:`SEARCH_SCALES` x :data:`SEARCH_SHIFTS`) then :data:`SEARCH_LEVELS` finer grids around
+    the best point.
+
+    Args:
+        head: the metric head (statistics already set), ``inverse-affine``.
+        batches: training batches, each with ``"d_tilde"`` (B, 1, H, W) the normalised student
+            output of the target frame, and what ``photometric`` reads.
+        photometric: ``(batch, depth_m (B, 1, H, W)) -> scalar loss``.
+    Returns:
+        ``{"a", "b", "disp_scale", "loss", "evaluations"}`` of the chosen point (also set).
+    """
+    if head.parametrisation != "inverse-affine":
+        raise ConfigError("norm.search needs norm.head=inverse-affine")
+    lo, hi = head.disp_range
+
+    def loss_of(a: float, b: float) -> float:
+        total = 0.0
+        at, bt = torch.tensor(a), torch.tensor(b)
+        for batch in batches:
+            disp = head.raw_disparity(batch["d_tilde"], at, bt).clamp(lo, hi)
+            total += float(photometric(batch, 1.0 / disp))
+        return total / len(batches)
+
+    seen: dict[tuple[float, float], float] = {}
+
+    def evaluate(points):
+        for p in points:
+            key = (round(p[0], 9), round(p[1], 9))
+            if key not in seen:
+                seen[key] = loss_of(*key)
+        return min(seen, key=seen.get)
+
+    best = evaluate([(math.log(sc), sh) for sc in SEARCH_SCALES for sh in SEARCH_SHIFTS])
+    step_a = math.log(SEARCH_SCALES[1] / SEARCH_SCALES[0]) / 2
+    step_b = 0.1
+    for _ in range(SEARCH_LEVELS):
+        a0, b0 = best
+        best = evaluate([(a0 + i * step_a, max(0.0, b0 + j * step_b)) for i in range(-2, 3) for j in range(-1, 2)])
+        step_a, step_b = step_a / 2, step_b / 2
+    head.set_affine(*best)
+    return {"a": best[0], "b": best[1], "disp_scale": math.exp(best[0]), "loss": seen[best],
+            "evaluations": len(seen)}
 
 
 def relative_poses(T_world_cam: Tensor, ref: int) -> list[Tensor]:
@@ -223,7 +383,8 @@ def relative_poses(T_world_cam: Tensor, ref: int) -> list[Tensor]:
 
 
 def photometric_terms(images: Tensor, ref: int, depth_t: Tensor, T_src_tgt: list[Tensor], K: Tensor, *,
-                      automask: bool = True, alpha: float = 0.85, grey: bool = False) -> ReprojectionResult:
+                      automask: bool = True, alpha: float = 0.85, grey: bool = False,
+                      every_pixel: bool = True) -> ReprojectionResult:
     """Minimum reprojection error of the target over its source frames (monodepth2's L_photo).
 
     Args:
@@ -234,6 +395,8 @@ def photometric_terms(images: Tensor, ref: int, depth_t: Tensor, T_src_tgt: list
         K: (B, 3, 3) intrinsics for H x W.
         grey: the channels are copies of one grey channel (``SnippetDataset``'s ``"grey"`` flag):
             the error is computed on one of them, the same value three times faster.
+        every_pixel: monodepth2's mean over every pixel (see
+            :func:`~depthbench.methods.losses.min_reprojection_loss`).
     """
     if grey:
         images = images[:, :, :1]  # grey replicated to RGB: one channel carries all of it
@@ -244,7 +407,8 @@ def photometric_terms(images: Tensor, ref: int, depth_t: Tensor, T_src_tgt: list
         w, v, _ = inverse_warp(src, depth_t, T, K)
         warped.append(w)
         valid.append(v)
-    return min_reprojection_loss(target, warped, valid, sources if automask else None, alpha=alpha)
+    return min_reprojection_loss(target, warped, valid, sources if automask else None, alpha=alpha,
+                                 every_pixel=every_pixel)
 
 
 def consistency_term(depth_t: Tensor, depth_sources: list[Tensor], T_src_tgt: list[Tensor], K: Tensor,

@@ -35,15 +35,20 @@ from torch import nn
 from depthbench.core.errors import ConfigError
 from depthbench.methods.base import Method
 from depthbench.methods.data import DataConfig, training_set
+from depthbench.methods.ladder import LADDER_ABLATIONS
 from depthbench.methods.losses import edge_aware_smoothness, ssi_distillation_loss
 from depthbench.methods.selfsup import (
+    HEADS,
     MetricHead,
     consistency_term,
     is_grey,
     load_network,
+    needs_gt_depth,
     photometric_terms,
+    relative_inverse,
     relative_poses,
     resize_images,
+    search_head_affine,
 )
 from depthbench.methods.training import LoopConfig, unwrap
 
@@ -65,6 +70,11 @@ class NetConfig:
         space: what the network outputs: ``inverse`` depth (MiDaS-like) or ``depth`` (LeReS-like).
         args: constructor arguments when built without a checkpoint (the ``scratch`` ablation's
             student must have the pretrained one's architecture); a checkpoint carries its own.
+        freeze: keep the network's weights fixed (a student then learns only the metric head's
+            scale and shift: the scale-recovery ladder's rungs A to C).
+
+    ``oracle:sigma=S,blur=B`` (diagnostics on GT-bearing data) reads each frame's GT depth and
+    works at the working size ``data.size`` whatever ``size`` says.
     """
 
     network: str = "tiny"
@@ -72,6 +82,7 @@ class NetConfig:
     size: tuple[int, int] = (128, 192)
     space: str = "inverse"
     args: dict = field(default_factory=dict)
+    freeze: bool = False
 
     def __post_init__(self):
         if self.space not in ("inverse", "depth"):
@@ -90,6 +101,12 @@ class NormConfig:
         learn_affine: learn a global scale and shift of d̃.
         warmup_steps: steps fitting only the affine (network frozen) by L_photo.
         affine_lr: learning rate of the affine parameters.
+        head: the head's parametrisation, ``inverse-affine`` (``disp = e^a (d̃ + b)``) or
+            ``sigma`` (the paper's ``disp_to_depth(a d̃ + b)``); see
+            :class:`~depthbench.methods.selfsup.MetricHead`.
+        search: before training, set ``a, b`` to the point of least L_photo on a grid
+            (:func:`~depthbench.methods.selfsup.search_head_affine`; ``inverse-affine`` only).
+        search_frames: training snippets the search evaluates.
     """
 
     mode: str = "frozen"
@@ -99,15 +116,27 @@ class NormConfig:
     learn_affine: bool = True
     warmup_steps: int = 50
     affine_lr: float = 1e-2
+    head: str = "inverse-affine"
+    search: bool = True
+    search_frames: int = 8
 
     def __post_init__(self):
         if self.mode not in ("frozen", "per-image"):
             raise ValueError(f"norm.mode must be 'frozen' or 'per-image', got {self.mode!r}")
+        if self.head not in HEADS:
+            raise ValueError(f"norm.head must be one of {', '.join(HEADS)}, got {self.head!r}")
+        if self.search and self.head != "inverse-affine":
+            raise ValueError("norm.search needs norm.head=inverse-affine (set norm.search=false)")
+        if self.search_frames < 1:
+            raise ValueError(f"norm.search_frames must be >= 1, got {self.search_frames}")
 
 
 @dataclass(frozen=True)
 class LossConfig:
-    """Loss weights and switches (the paper's values by default)."""
+    """Loss weights and switches (the paper's values by default).
+
+    ``every_pixel``: L_photo is monodepth2's mean over every pixel, a pixel that no warp explains
+    at its identity error (:func:`~depthbench.methods.losses.min_reprojection_loss`)."""
 
     w_photo: float = 1.0
     w_d: float = 0.001
@@ -118,11 +147,16 @@ class LossConfig:
     alpha: float = 0.85
     ssi_trim: float = 0.2
     w_reg: float = 0.5
+    every_pixel: bool = True
 
 
 @dataclass(frozen=True)
 class SelfTuneConfig:
-    """Everything a SelfTune run does (see the module docstring)."""
+    """Everything a SelfTune run does (see the module docstring).
+
+    ``measure_scale_limit``: also measure the test data's photometric scale limit (the scale of
+    GT depth that the photometric loss prefers; :func:`~depthbench.methods.ladder.photometric_scale_limit`).
+    """
 
     ablation: str = "full"
     data: DataConfig = field(default_factory=lambda: DataConfig(size=(128, 192)))
@@ -136,6 +170,7 @@ class SelfTuneConfig:
     loss: LossConfig = field(default_factory=LossConfig)
     loop: LoopConfig = field(default_factory=lambda: LoopConfig(epochs=15, batch_size=8, lr=1e-4))
     scalings: tuple[str, ...] = ("none", "median")
+    measure_scale_limit: bool = False
 
 
 #: The ablations of Table II and more, as config overrides.
@@ -150,6 +185,10 @@ ABLATIONS: dict[str, list[str]] = {
     "teacher=depth": ["teacher.network=teacher_large", "teacher.checkpoint=release:teacher-depth",
                       "teacher.space=depth"],
     "sc-consistency": ["loss.c_mode=sc"],
+    "sigma-head": ["norm.head=sigma", "norm.search=false"],
+    "no-search": ["norm.search=false"],
+    "masked-mean": ["loss.every_pixel=false"],
+    **LADDER_ABLATIONS,
 }
 
 
@@ -166,16 +205,25 @@ class _SelfTuneTask:
         return self.nets
 
     def param_groups(self):
-        groups = [{"params": list(self.nets["student"].parameters()), "lr": self.cfg.loop.lr}]
+        groups = []
+        student = [p for p in self.nets["student"].parameters() if p.requires_grad]
+        if student and not self.cfg.student.freeze:
+            groups.append({"params": student, "lr": self.cfg.loop.lr})
         affine = [p for p in self.nets["head"].parameters() if p.requires_grad]
         if affine:
             groups.append({"params": affine, "lr": self.cfg.norm.affine_lr})
         return groups
 
-    def student_inverse(self, images: torch.Tensor, size: tuple[int, int], *, grad: bool = True) -> torch.Tensor:
-        """(B, 3, H, W) -> the student's relative inverse depth upsampled to (B, 1, H, W)."""
+    def student_inverse(self, images: torch.Tensor, size: tuple[int, int], *, grad: bool = True,
+                        gt_depth_m: torch.Tensor | None = None) -> torch.Tensor:
+        """(B, 3, H, W) -> the student's relative inverse depth upsampled to (B, 1, H, W)
+        (``gt_depth_m`` (B, 1, H, W) metres: for an oracle student)."""
+        student = self.nets["student"]
+        grad = grad and not self.cfg.student.freeze
+        if self.cfg.student.freeze:
+            student.eval()  # frozen: batch-norm statistics stay as loaded
         with torch.set_grad_enabled(grad and torch.is_grad_enabled()):
-            s = self.nets["student"](resize_images(images, self.cfg.student.size))
+            s = relative_inverse(student, images, student_size(self.cfg, student, size), gt_depth_m=gt_depth_m)
         return resize_images(s, size) if tuple(s.shape[-2:]) != size else s
 
     def training_step(self, batch, step):
@@ -187,14 +235,14 @@ class _SelfTuneTask:
         warm = step < cfg.norm.warmup_steps and cfg.norm.learn_affine
         need_sources = lw.w_c > 0
         frames = images.reshape(B * S, 3, H, W) if need_sources else images[:, ref]
-        s = self.student_inverse(frames, (H, W), grad=not warm)
+        s = self.student_inverse(frames, (H, W), grad=not warm, gt_depth_m=batch.get("depth_m"))
         d_tilde, disp, depth = self.nets["head"](s)
         if need_sources:
             d_tilde, disp, depth = (x.reshape(B, S, 1, H, W) for x in (d_tilde, disp, depth))
             depth_src = [depth[:, j] for j in range(S) if j != ref]
             d_tilde, disp, depth = d_tilde[:, ref], disp[:, ref], depth[:, ref]
         reproj = photometric_terms(images, ref, depth, T_src_tgt, K, automask=lw.automask, alpha=lw.alpha,
-                                    grey=is_grey(batch))
+                                    grey=is_grey(batch), every_pixel=lw.every_pixel)
         out = {"photo": reproj.loss}
         total = lw.w_photo * reproj.loss
         if warm:
@@ -205,7 +253,8 @@ class _SelfTuneTask:
             total = total + lw.w_sm * out["smooth"]
         if lw.w_d > 0 and self.teacher is not None:
             with torch.no_grad():
-                t_out = self.teacher(resize_images(images[:, ref], cfg.teacher.size))
+                t_out = relative_inverse(self.teacher, images[:, ref], cfg.teacher.size,
+                                         gt_depth_m=batch.get("depth_m"))
                 t_out = resize_images(t_out, (H, W))
             mine = d_tilde if cfg.teacher.space == "inverse" else depth
             out["distill"] = ssi_distillation_loss(mine, t_out, t_out > 0, trim=lw.ssi_trim, w_reg=lw.w_reg)
@@ -223,25 +272,62 @@ class _SelfTuneTask:
         return out
 
 
+def student_size(cfg: SelfTuneConfig, student: nn.Module, working: tuple[int, int]) -> tuple[int, int]:
+    """The student's input size: ``student.size``, the working size for an oracle."""
+    return tuple(working) if needs_gt_depth(student) else tuple(cfg.student.size)
+
+
 @torch.no_grad()
 def student_statistics(student: nn.Module, cfg: SelfTuneConfig, train_paths) -> tuple[float, float]:
     """Robust min and max (``norm.low_q``, ``norm.high_q`` quantiles) of the student's output over
     ``norm.stat_frames`` training frames spread over the training sequences."""
     from depthbench.datasets.loader import SnippetDataset
 
-    ds = SnippetDataset(train_paths, offsets=(0,), size=cfg.data.resize)
+    oracle = needs_gt_depth(student)
+    ds = SnippetDataset(train_paths, offsets=(0,), size=cfg.data.resize, with_depth=oracle)
     idx = np.linspace(0, len(ds) - 1, min(cfg.norm.stat_frames, len(ds))).round().astype(int)
     student.eval()
     device = next((p.device for p in student.parameters()), torch.device("cpu"))
     values = []
     for k in idx:
-        img = ds[int(k)]["images"].to(device)
-        values.append(student(resize_images(img, cfg.student.size)).flatten().cpu())
+        item = ds[int(k)]
+        img = item["images"].to(device)
+        gt = item["depth_m"][None].to(device) if oracle and "depth_m" in item else None
+        size = student_size(cfg, student, tuple(img.shape[-2:]))
+        values.append(relative_inverse(student, img, size, gt_depth_m=gt).flatten().cpu())
     v = torch.cat(values).double()
     lo, hi = torch.quantile(v, cfg.norm.low_q).item(), torch.quantile(v, cfg.norm.high_q).item()
     if not hi > lo:
         hi = lo + 1.0  # a constant (untrained) network: any span serves
     return lo, hi
+
+
+def _search_head(task: _SelfTuneTask, train, cfg: SelfTuneConfig, device) -> dict:
+    """Grid search of the head's affine on ``norm.search_frames`` training snippets (network
+    frozen, L_photo only): see :func:`~depthbench.methods.selfsup.search_head_affine`."""
+    from torch.utils.data import default_collate
+
+    n = min(cfg.norm.search_frames, len(train))
+    idx = np.linspace(0, len(train) - 1, n).round().astype(int)
+    head, lw = task.nets["head"], cfg.loss
+    batches = []
+    with torch.no_grad():
+        for start in range(0, n, cfg.loop.batch_size):
+            batch = default_collate([train[int(k)] for k in idx[start:start + cfg.loop.batch_size]])
+            batch = {k: v.to(device) if isinstance(v, torch.Tensor) else v for k, v in batch.items()}
+            images = batch["images"]
+            H, W = images.shape[-2:]
+            s = task.student_inverse(images[:, task.ref], (H, W), grad=False, gt_depth_m=batch.get("depth_m"))
+            batch["d_tilde"] = head.normalise(s)
+            batch["T_src_tgt"] = relative_poses(batch["T_world_cam"], task.ref)
+            batches.append(batch)
+
+    def photometric(batch, depth_m):
+        return photometric_terms(batch["images"], task.ref, depth_m, batch["T_src_tgt"], batch["K"],
+                                 automask=lw.automask, alpha=lw.alpha, grey=is_grey(batch),
+                                 every_pixel=lw.every_pixel).loss
+
+    return search_head_affine(head, batches, photometric)
 
 
 class SelfTune(Method):
@@ -258,8 +344,13 @@ class SelfTune(Method):
             raise ConfigError("the SelfTune student must predict inverse depth (student.space=inverse)")
         student = load_network(cfg.student.network, cfg.student.checkpoint, cfg.student.args,
                                key="student.checkpoint", space="inverse")
+        if needs_gt_depth(student) and cfg.loss.w_c > 0:
+            raise ConfigError("an oracle student reads the target frame's GT depth only: set loss.w_c=0")
+        if cfg.student.freeze:
+            for p in student.parameters():
+                p.requires_grad_(False)
         head = MetricHead(cfg.min_depth_m, cfg.max_depth_m, per_image=cfg.norm.mode == "per-image",
-                          learn_affine=cfg.norm.learn_affine)
+                          learn_affine=cfg.norm.learn_affine, parametrisation=cfg.norm.head)
         teacher = None
         if cfg.loss.w_d > 0:
             teacher = load_network(cfg.teacher.network, cfg.teacher.checkpoint, cfg.teacher.args,
@@ -270,6 +361,7 @@ class SelfTune(Method):
 
     def run(self, cfg: SelfTuneConfig, run_dir: Path, *, resume: bool = False, progress: bool = True,
             preset: str | None = None) -> dict:
+        from depthbench.methods import ladder
         from depthbench.methods.base import train_and_evaluate
         from depthbench.methods.device import amp_dtype, autocast_module
         from depthbench.methods.training import dist_context
@@ -278,34 +370,56 @@ class SelfTune(Method):
         device = dist_context(cfg.loop.device).device
         student, head, teacher = self.build(cfg)
         student.to(device)
+        oracle_student = needs_gt_depth(student)
+        oracle_teacher = teacher is not None and needs_gt_depth(teacher)
         if cfg.norm.mode == "frozen":
             head.set_statistics(*student_statistics(student, cfg, data.train))
         if teacher is not None:  # frozen, not one of the task's modules: placed here
             teacher = autocast_module(teacher.to(device), amp_dtype(cfg.loop.amp, device), device)
-        train = training_set(data, cfg.data)
+        train = training_set(data, cfg.data, with_depth=oracle_student or oracle_teacher)
         task = _SelfTuneTask(cfg, student, head, teacher, ref=1)
+        fixed: dict = {}
+        if cfg.norm.search and cfg.norm.learn_affine and not resume:
+            fixed["head_search"] = _search_head(task, train, cfg, device)
+        if teacher is not None:
+            fixed["teacher_quality"] = ladder.relative_quality(teacher, data.test, cfg.data.resize, cfg.teacher.size,
+                                                                space=cfg.teacher.space, device=device)
+        pose_scale = ladder.pose_scale_vs_gt(data.test, data.pose_source)
+        if pose_scale is not None:
+            fixed["pose_scale_vs_gt"] = pose_scale
+        if cfg.measure_scale_limit:
+            fixed["scale_limit"] = ladder.photometric_scale_limit(
+                data.test, cfg.data.resize, data.pose_source, frame_step=cfg.data.frame_step, alpha=cfg.loss.alpha,
+                every_pixel=cfg.loss.every_pixel)
 
         def extra():
+            oracles = {role: net_cfg.network for role, net_cfg, used in
+                       (("student", cfg.student, oracle_student), ("teacher", cfg.teacher, oracle_teacher)) if used}
             return {"losses": {"photo": cfg.loss.w_photo > 0, "d": cfg.loss.w_d > 0, "c": cfg.loss.w_c > 0},
-                    "from_scratch": not cfg.student.checkpoint, "teacher_space": cfg.teacher.space,
-                    "normalisation": {"mode": cfg.norm.mode, "stat_lo": float(head.stat_lo),
-                                      "stat_hi": float(head.stat_hi), "a": float(head.a.detach()),
-                                      "b": float(head.b.detach())}}
+                    "from_scratch": not cfg.student.checkpoint and not oracle_student,
+                    "teacher_space": cfg.teacher.space, "student_frozen": cfg.student.freeze,
+                    "normalisation": {"mode": cfg.norm.mode, **head.describe()},
+                    **({"oracle": oracles} if oracles else {}),
+                    **({"ladder": ladder.rung_of(cfg.ablation)} if ladder.rung_of(cfg.ablation) else {}),
+                    **fixed}
 
         return train_and_evaluate(method=self.name, cfg=cfg, run_dir=run_dir, data=data, task=task, train_set=train,
                                   predictor=lambda: self.predictor(student, head, cfg), ablation=cfg.ablation,
                                   scalings=tuple(cfg.scalings), extra=extra, resume=resume, progress=progress,
-                                  preset=preset)
+                                  preset=preset, depth_range=(cfg.min_depth_m, cfg.max_depth_m),
+                                  oracle_depth=oracle_student)
 
     @staticmethod
     def predictor(student: nn.Module, head: MetricHead, cfg: SelfTuneConfig):
-        """The trained model as a predictor: (images, K, extras) -> (B, h, w) metric depth."""
+        """The trained model as a predictor: (images, K, extras) -> (B, h, w) metric depth, within
+        [min_depth_m, max_depth_m] (an oracle student reads ``extras["depth_m"]``)."""
 
         @torch.no_grad()
         def predict(images: torch.Tensor, K: torch.Tensor, extras: dict) -> torch.Tensor:
-            s = student(resize_images(images, cfg.student.size))
+            size = student_size(cfg, student, tuple(images.shape[-2:]))
+            s = relative_inverse(student, images, size, gt_depth_m=extras.get("depth_m"))
             s = resize_images(s, tuple(images.shape[-2:]))
-            return head(s)[2][:, 0]
+            return head(s, clamp=True)[2][:, 0]
 
         return predict
 
@@ -315,14 +429,20 @@ class SelfTune(Method):
 
         The predictor runs on ``device`` (a device spec; give it its inputs there).
         """
+        from depthbench.core.errors import InputError
         from depthbench.methods.base import load_run_config
         from depthbench.methods.device import resolve_device
+        from depthbench.methods.networks.registry import is_oracle
         from depthbench.methods.training import load_modules
 
         cfg = load_run_config(cls, run_dir)
+        if is_oracle(cfg.student.network):
+            raise InputError(run_dir, "is an oracle run (its student reads GT depth): it predicts only in its own "
+                                      "evaluation")
         student = load_network(cfg.student.network, cfg.student.checkpoint, cfg.student.args,
                                key="student.checkpoint")  # the same architecture; the run's weights follow
-        head = MetricHead(cfg.min_depth_m, cfg.max_depth_m, per_image=cfg.norm.mode == "per-image")
+        head = MetricHead(cfg.min_depth_m, cfg.max_depth_m, per_image=cfg.norm.mode == "per-image",
+                          parametrisation=cfg.norm.head)
         load_modules(run_dir, {"student": student, "head": head})
         dev = resolve_device(device)
         return cls.predictor(student.to(dev).eval(), head.to(dev).eval(), cfg), cfg
