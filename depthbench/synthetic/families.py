@@ -6,8 +6,8 @@ further geometry, skirting boards, closed doors, posters), then furniture placed
 sampling against a plan-view occupancy grid (rotated boxes, tables with legs, chairs, shelves
 filled with items, sofas, beds, cylinders, stairs, ramps and leaning boards), then point lights.
 
-Families: "euroc-vicon" (about 8 x 8 x 4 m, cluttered), "euroc-hall" (machine hall),
-"openloris-home", "openloris-corridor", "openloris-office", "openloris-market",
+Families: "euroc-vicon" (about 8 x 8 x 4 m, cluttered around a free flight volume in the centre),
+"euroc-hall" (machine hall), "openloris-home", "openloris-corridor", "openloris-office", "openloris-market",
 "openloris-cafe", "scannet-room" (bedroom, living room, kitchen, bathroom, office, conference
 room) and "advio-mall" (shops behind openings, pillars, stairs to a mezzanine).
 """
@@ -26,6 +26,11 @@ __all__ = ["build_world", "FAMILY_NAMES"]
 
 Z = np.array([0.0, 0.0, 1.0])
 MAX_LIGHTS = 8  # shading cost grows with the number of lights
+# Vicon rooms: the flight volume is every cell at least this far from the walls (plan view, metres);
+# the real flights span about 4 x 5 m of rooms about 8 x 8 m.
+VICON_FLIGHT_WALL_M = 1.4
+# ... and clutter keeps this far outside it (metres).
+VICON_CLUTTER_KEEPOUT_M = 0.3
 
 
 class _Palette:
@@ -613,6 +618,14 @@ def _euroc_vicon(rng, name):
     s.shell(_polygon(rng, w, d, l_shape=0.1, notch=0.3), H, doors=int(rng.integers(0, 2)),
             windows=int(rng.integers(0, 2)), wall_mats=walls)
     s.posters(int(rng.integers(3, 10)), size=(0.5, 2.0), z=(0.8, 2.8))
+    # The MAV flies in the middle of the room, the clutter stands around it: keep a free flight
+    # volume (cells this far from the walls), and no clutter within VICON_CLUTTER_KEEPOUT_M of it.
+    from scipy.ndimage import distance_transform_edt
+
+    wall_m = distance_transform_edt(s.b.free) * s.b.grid_res
+    flight = wall_m >= VICON_FLIGHT_WALL_M
+    reserved = s.b.free & (wall_m >= VICON_FLIGHT_WALL_M - VICON_CLUTTER_KEEPOUT_M)
+    s.b.free[reserved] = False
     for _ in range(int(rng.integers(4, 10))):
         s.stack()
     for _ in range(int(rng.integers(1, 4))):
@@ -631,6 +644,8 @@ def _euroc_vicon(rng, name):
         s.stairs(rng.uniform(0.8, 1.2), int(rng.integers(3, 6)), 0.17, 0.28)
     for _ in range(int(rng.integers(0, 3))):
         s.free_chair()
+    s.b.free[reserved] = True
+    s.b.flight_region = flight
     s.lights(intensity=(0.6, 1.4))
     return s
 

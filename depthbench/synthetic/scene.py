@@ -125,6 +125,7 @@ class WorldBuilder:
         self.brightness = 1.0
         self.light_falloff_m = 3.0
         self.ceiling_m = 3.0
+        self.flight_region: np.ndarray | None = None  # (Gy, Gx) bool, or None: the whole free space
 
     # -- materials -----------------------------------------------------------------------------
     def material(self, kind: str, variant: int, m_per_texel: float, tint=(1.0, 1.0, 1.0),
@@ -210,6 +211,10 @@ class World:
         lights_pos (L, 3), lights_rgb (L, 3): point lights (radiometric units, see render).
         free (Gy, Gx) bool plan-view free space, grid_origin (2,), grid_res metres;
         clearance_m (Gy, Gx) float32 distance to the nearest obstacle or wall, metres.
+        flight_region: (Gy, Gx) bool cells that rig paths are planned in (a family may keep a free
+            volume in the room centre, e.g. the Vicon rooms for the MAV), or None for all free cells.
+        plan_clearance_m: (Gy, Gx) float32 distance to the nearest cell outside
+            ``free & flight_region``, metres (= ``clearance_m`` without a flight region).
         ceiling_m: nominal ceiling height.
     """
 
@@ -235,6 +240,12 @@ class World:
         self.grid_res = float(b.grid_res)
         self.free = b.free.copy()
         self.clearance_m = (distance_transform_edt(self.free) * self.grid_res).astype(np.float32)
+        self.flight_region = None if b.flight_region is None else np.asarray(b.flight_region, bool).copy()
+        if self.flight_region is None:
+            self.plan_clearance_m = self.clearance_m
+        else:
+            inside = self.free & self.flight_region
+            self.plan_clearance_m = (distance_transform_edt(inside) * self.grid_res).astype(np.float32)
         self._compile(b.quads, b.boxes, b.cylinders)
         self.light_norm = self._light_norm()
         self.exposure = 0.75
@@ -283,11 +294,18 @@ class World:
     # -- plan view ----------------------------------------------------------------------------
     def clearance_at(self, xy: np.ndarray) -> np.ndarray:
         """(M,) clearance in metres at world points ``xy`` (M, 2) (0 outside the grid)."""
+        return self._lookup(self.clearance_m, xy)
+
+    def plan_clearance_at(self, xy: np.ndarray) -> np.ndarray:
+        """(M,) distance in metres to the edge of the flight region or the nearest obstacle at ``xy`` (M, 2)."""
+        return self._lookup(self.plan_clearance_m, xy)
+
+    def _lookup(self, grid: np.ndarray, xy: np.ndarray) -> np.ndarray:
         ij = np.round((np.asarray(xy, float) - self.grid_origin) / self.grid_res).astype(np.int64)
-        gy, gx = self.clearance_m.shape
+        gy, gx = grid.shape
         ok = (ij[:, 0] >= 0) & (ij[:, 0] < gx) & (ij[:, 1] >= 0) & (ij[:, 1] < gy)
         out = np.zeros(len(ij), np.float32)
-        out[ok] = self.clearance_m[ij[ok, 1], ij[ok, 0]]
+        out[ok] = grid[ij[ok, 1], ij[ok, 0]]
         return out
 
     def grid_to_world(self, ij: np.ndarray) -> np.ndarray:

@@ -26,10 +26,10 @@ import numpy as np
 from scipy.interpolate import make_lsq_spline
 from scipy.ndimage import gaussian_filter1d
 
-from depthbench.core.errors import ConfigError
+from depthbench.core.errors import ConfigError, ShapeError
 from depthbench.synthetic.rigs import R_HEADING_BODY
 
-__all__ = ["Trajectory", "make_trajectory", "plan_path", "RIG_DEFAULTS"]
+__all__ = ["Trajectory", "MotionStatistics", "make_trajectory", "motion_statistics", "plan_path", "RIG_DEFAULTS"]
 
 GRID_DT = 0.005
 # Largest lateral acceleration in turns (m / s^2): speed is reduced where the path curves.
@@ -122,6 +122,82 @@ class Trajectory:
         return w_h @ self.R_heading_body  # R_hb^T w_h, row-wise
 
 
+@dataclass(frozen=True)
+class MotionStatistics:
+    """How fast a rig moves, over fixed time windows (as measured on the real datasets' ground truth).
+
+    Attributes:
+        window_s: the window length the rates were taken over, seconds.
+        num_windows: number of windows.
+        speed_median_m_s, speed_p90_m_s: median and 90th percentile of the windows' mean speed
+            (straight-line displacement over the window / window length), m / s.
+        angular_rate_median_deg_s, angular_rate_p90_deg_s: the same for the rotation angle of
+            ``R_world_body`` across the window, deg / s.
+        extent_m: (x, y, z) peak-to-peak range of the positions, metres.
+    """
+
+    window_s: float
+    num_windows: int
+    speed_median_m_s: float
+    speed_p90_m_s: float
+    angular_rate_median_deg_s: float
+    angular_rate_p90_deg_s: float
+    extent_m: tuple[float, float, float]
+
+
+def motion_statistics(source, t_s, *, window_s: float = 0.1) -> MotionStatistics:
+    """Speed and angular-rate statistics over consecutive ``window_s`` windows, and the extent.
+
+    Args:
+        source: a :class:`Trajectory` (evaluated at ``t_s``) or (N, 4, 4) float64 ``T_world_body``
+            poses at ``t_s`` (metres).
+        t_s: (N,) float64 strictly increasing sample times, seconds (``tau`` for a Trajectory).
+        window_s: window length, seconds. Windows run from one sample to the first sample at least
+            ``window_s`` later (within 1 us) and follow each other without overlap; rates are
+            divided by the actual span.
+    Returns:
+        :class:`MotionStatistics`.
+    """
+    t = np.asarray(t_s, np.float64)
+    if t.ndim != 1 or len(t) < 2:
+        raise ShapeError(f"motion_statistics: t_s must have shape (N,) with N >= 2, got {t.shape}")
+    if not (np.isfinite(t).all() and (np.diff(t) > 0).all()):
+        raise ConfigError("motion_statistics: t_s must be finite and strictly increasing")
+    if not (np.isfinite(window_s) and window_s > 0):
+        raise ConfigError(f"motion_statistics: window_s must be > 0, got {window_s!r}")
+    if isinstance(source, Trajectory):
+        T = source.T_world_body(t)
+    else:
+        T = np.asarray(source, np.float64)
+        if T.shape != (len(t), 4, 4):
+            raise ShapeError(f"motion_statistics: poses must have shape ({len(t)}, 4, 4), got {T.shape}")
+    idx = [0]
+    while True:
+        j = int(np.searchsorted(t, t[idx[-1]] + window_s - 1e-6, side="left"))
+        if j >= len(t):
+            break
+        idx.append(j)
+    if len(idx) < 2:
+        raise ConfigError(f"motion_statistics: the samples span {t[-1] - t[0]:.3f} s, less than one "
+                          f"{window_s} s window")
+    idx = np.asarray(idx)
+    dt = np.diff(t[idx])
+    p = T[idx, :3, 3]
+    speed = np.linalg.norm(np.diff(p, axis=0), axis=1) / dt
+    R = T[idx, :3, :3]
+    R_rel = np.einsum("nji,njk->nik", R[:-1], R[1:])  # R_a^T R_b
+    cos2 = np.trace(R_rel, axis1=1, axis2=2) - 1.0  # 2 cos(angle)
+    skew = R_rel - np.transpose(R_rel, (0, 2, 1))
+    sin2 = np.linalg.norm(np.stack([skew[:, 2, 1], skew[:, 0, 2], skew[:, 1, 0]], 1), axis=1)  # 2 sin(angle)
+    rate = np.rad2deg(np.arctan2(sin2, cos2)) / dt
+    ext = np.ptp(T[:, :3, 3], axis=0)
+    return MotionStatistics(
+        window_s=float(window_s), num_windows=len(dt),
+        speed_median_m_s=float(np.median(speed)), speed_p90_m_s=float(np.percentile(speed, 90)),
+        angular_rate_median_deg_s=float(np.median(rate)), angular_rate_p90_deg_s=float(np.percentile(rate, 90)),
+        extent_m=(float(ext[0]), float(ext[1]), float(ext[2])))
+
+
 def _euler_zyx(yaw, pitch, roll) -> np.ndarray:
     cy, sy = np.cos(yaw), np.sin(yaw)
     cp, sp = np.cos(pitch), np.sin(pitch)
@@ -147,12 +223,14 @@ def plan_path(world, length_m: float, clearance_m: float, rng: np.random.Generat
     """A smooth plan-view path (K, 2) with ~2 cm spacing, at least ``length_m`` long, in free space.
 
     Lowers the clearance (down to 60 %) when the free space is too tight for the requested one.
+    Where the world keeps a flight region (``world.flight_region``), the path stays inside it:
+    the clearance is then measured to the region's edge as well (``world.plan_clearance_m``).
     """
     from scipy.ndimage import label
 
     for attempt in range(tries):
         clear = clearance_m * (1.0 - 0.4 * min(attempt, 8) / 8)
-        free = world.clearance_m >= clear
+        free = world.plan_clearance_m >= clear
         lab, n = label(free)
         if n == 0:
             continue
@@ -171,7 +249,7 @@ def plan_path(world, length_m: float, clearance_m: float, rng: np.random.Generat
             dense = _resample(_chaikin(path, 4), 0.02)
             if sigma_m > 0:
                 dense = _resample(gaussian_filter1d(dense, sigma_m / 0.02, axis=0, mode="nearest"), 0.02)
-            if (world.clearance_at(dense) >= 0.75 * clear).all():
+            if (world.plan_clearance_at(dense) >= 0.75 * clear).all():
                 return dense
     raise ConfigError(f"world {world.name}: no free path of {length_m:.1f} m with clearance {clearance_m} m")
 
@@ -179,11 +257,11 @@ def plan_path(world, length_m: float, clearance_m: float, rng: np.random.Generat
 def _segment_clear(world, a, b, clear) -> bool:
     n = max(2, int(np.linalg.norm(b - a) / 0.04) + 1)
     seg = a[None] + np.linspace(0, 1, n)[:, None] * (b - a)[None]
-    return bool((world.clearance_at(seg) >= clear).all())
+    return bool((world.plan_clearance_at(seg) >= clear).all())
 
 
 def _waypoints(world, pts, length_m, hop, clear, rng):
-    weights = world.clearance_at(pts).astype(np.float64)
+    weights = world.plan_clearance_at(pts).astype(np.float64)
     start = pts[rng.choice(len(pts), p=weights / weights.sum())]
     way = [start]
     heading = rng.uniform(-np.pi, np.pi)
