@@ -260,6 +260,19 @@ class MotionParams:
         height_m: (low, high) range of the body height (MAV) or the hand height (handheld).
         still_s: the rig is still for this long at the start of the IMU data.
         clearance_m: minimum distance from the rig to any obstacle in plan view.
+        speed_variation: relative amplitude of the slow changes of the nominal speed (0.2 = about
+            +-20 %; default 0.2, wheeled 0.1).
+        accel_m_s2: largest speed-up along the path, m / s^2 (braking: 1.5 times as much; default 1.0).
+        lateral_accel_m_s2: largest lateral acceleration in turns, m / s^2: the speed drops where
+            the path curves (default: mav 1.0, wheeled 0.3, handheld 0.8).
+        turn_rate_deg_s: largest rate of turn of the path direction, deg / s (default: mav 40,
+            wheeled 29, handheld 52).
+        yaw_lowpass_s: the heading (the yaw before the look-around) follows the path direction
+            through a Gaussian low-pass of this standard deviation in time, seconds: a multirotor
+            need not point where it flies. None: only the 0.3 m low-pass along the path.
+        attitude_wobble_deg: MAV only: amplitude of small, quick yaw, pitch and roll wobbles (periods
+            0.8-2.5 s) on top of the flight attitude, as a multirotor's attitude control makes
+            them, degrees (default 0 = none).
     """
 
     speed_m_s: float | None = None
@@ -269,16 +282,27 @@ class MotionParams:
     height_m: tuple[float, float] | None = None
     still_s: float = 0.5
     clearance_m: float | None = None
+    speed_variation: float | None = None
+    accel_m_s2: float | None = None
+    lateral_accel_m_s2: float | None = None
+    turn_rate_deg_s: float | None = None
+    yaw_lowpass_s: float | None = None
+    attitude_wobble_deg: float = 0.0
 
     def __post_init__(self):
-        for name in ("speed_m_s", "yaw_period_s", "clearance_m"):
+        if self.speed_variation is not None and not (math.isfinite(self.speed_variation)
+                                                     and 0 <= self.speed_variation < 0.6):
+            raise ConfigError(f"MotionParams.speed_variation: expected a number in [0, 0.6) or None, got "
+                              f"{self.speed_variation!r}")
+        for name in ("speed_m_s", "yaw_period_s", "clearance_m", "accel_m_s2", "lateral_accel_m_s2",
+                     "turn_rate_deg_s", "yaw_lowpass_s"):
             v = getattr(self, name)
             if v is not None and not (math.isfinite(v) and v > 0):
                 raise ConfigError(f"MotionParams.{name}: expected a number > 0 or None, got {v!r}")
         if self.height_m is not None and not (0 <= self.height_m[0] <= self.height_m[1]):
             raise ConfigError(f"MotionParams.height_m: expected (low, high) with 0 <= low <= high, got "
                               f"{self.height_m}")
-        _nonneg(self, "still_s")
+        _nonneg(self, "still_s", "attitude_wobble_deg")
 
 
 @dataclass(frozen=True)

@@ -185,11 +185,31 @@ _ADVIO_DEMO = ("advio-01",)
 
 _SCANNET_DEMO = ("scene0000_00", "scene0001_00")
 
-_DIFFICULTY_MOTION = {
-    0: MotionParams(speed_m_s=0.5, yaw_amplitude_deg=35.0, yaw_period_s=12.0),
-    1: MotionParams(speed_m_s=0.9, yaw_amplitude_deg=60.0, yaw_period_s=8.0),
-    2: MotionParams(speed_m_s=1.3, yaw_amplitude_deg=90.0, yaw_period_s=5.0),
+# How the MAV flies. V1_01_easy, V1_02_medium and V2_01_easy are tuned so that the medians of
+# speed and angular rate over 0.1 s windows of the ground truth match those of the real
+# sequences' state_groundtruth_estimate0 (V1_01 0.40 m/s, 11.7 deg/s; V1_02 0.93 m/s, 29.3 deg/s;
+# V2_01 0.31 m/s, 10.7 deg/s) within 25 %, in every preset (docs/synthetic.md, "EuRoC-like
+# flights"). The yaw follows the path direction through a low-pass of seconds (a multirotor need
+# not point where it flies) plus a slow look-around. The other sequences use their difficulty's
+# settings.
+_EUROC_MOTION_EASY = MotionParams(speed_m_s=0.4, yaw_amplitude_deg=12.0, yaw_period_s=10.0, yaw_lowpass_s=3.0,
+                                  attitude_wobble_deg=0.6, height_m=(1.0, 1.8), still_s=1.0)
+_EUROC_MOTION_MEDIUM = MotionParams(speed_m_s=1.05, speed_variation=0.35, yaw_amplitude_deg=30.0, yaw_period_s=8.0,
+                                    yaw_lowpass_s=3.0, attitude_wobble_deg=0.3, accel_m_s2=2.0,
+                                    lateral_accel_m_s2=2.5, turn_rate_deg_s=120.0, still_s=1.0)
+_EUROC_MOTION_DIFFICULT = MotionParams(speed_m_s=1.2, speed_variation=0.35, yaw_amplitude_deg=50.0, yaw_period_s=6.0,
+                                       yaw_lowpass_s=1.5, attitude_wobble_deg=0.8, accel_m_s2=2.5,
+                                       lateral_accel_m_s2=3.0, turn_rate_deg_s=150.0, still_s=1.0)
+_DIFFICULTY_MOTION = {0: _EUROC_MOTION_EASY, 1: _EUROC_MOTION_MEDIUM, 2: _EUROC_MOTION_DIFFICULT}
+_EUROC_SEQUENCE_MOTION = {
+    "V1_01_easy": _EUROC_MOTION_EASY,
+    "V1_02_medium": _EUROC_MOTION_MEDIUM,
+    "V2_01_easy": replace(_EUROC_MOTION_EASY, speed_m_s=0.3, yaw_amplitude_deg=8.0, yaw_lowpass_s=2.5,
+                          attitude_wobble_deg=0.5),
 }
+# IMU data starts this long before the first camera frame: the MAV rests for ``still_s`` and has
+# reached its cruise speed by the first frame.
+_EUROC_IMU_LEAD_S = 3.0
 
 
 def _duration(preset: str, full_s: float, rate: float, demo_frames: int) -> float:
@@ -210,7 +230,8 @@ def _euroc_specs(preset: str) -> list[SynthSequenceSpec]:
             name=name, family=family, seed=seed, rig="mav", camera_rate_hz=20.0,
             duration_s=_duration(preset, full_s, 20.0, 300), trajectory_seed=tseed,
             t0_ns=1403636579763555584 + list(_EUROC).index(name) * 86_400 * 10**9,
-            image=image, motion=_DIFFICULTY_MOTION[difficulty]))
+            image=image, imu=ImuParams(lead_s=_EUROC_IMU_LEAD_S),
+            motion=_EUROC_SEQUENCE_MOTION.get(name, _DIFFICULTY_MOTION[difficulty])))
     return out
 
 

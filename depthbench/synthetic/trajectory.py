@@ -32,10 +32,15 @@ from depthbench.synthetic.rigs import R_HEADING_BODY
 __all__ = ["Trajectory", "MotionStatistics", "make_trajectory", "motion_statistics", "plan_path", "RIG_DEFAULTS"]
 
 GRID_DT = 0.005
-# Largest lateral acceleration in turns (m / s^2): speed is reduced where the path curves.
+# Defaults of MotionParams.lateral_accel_m_s2 (m / s^2): speed is reduced where the path curves.
 LATERAL_ACCEL_M_S2 = {"mav": 1.0, "wheeled": 0.3, "handheld": 0.8}
-# Largest rate of turn of the path direction (rad / s); look-around yaw comes on top.
+# Defaults of MotionParams.turn_rate_deg_s, here in rad / s; look-around yaw comes on top.
 TURN_RATE_RAD_S = {"mav": 0.7, "wheeled": 0.5, "handheld": 0.9}
+# Default of MotionParams.accel_m_s2 (speed-up along the path); braking is BRAKE_FACTOR times faster.
+ACCEL_M_S2 = 1.0
+BRAKE_FACTOR = 1.5
+# Range of the periods of the MAV's attitude wobble (MotionParams.attitude_wobble_deg), seconds.
+WOBBLE_PERIOD_S = (0.8, 2.5)
 
 
 @dataclass(frozen=True)
@@ -319,14 +324,15 @@ def _resample(p: np.ndarray, step: float) -> np.ndarray:
 # ----------------------------------------------------------------------------------------------
 
 
-def _walk(v_nom, ps, v_cap):
+def _walk(v_nom, ps, v_cap, accel_m_s2=ACCEL_M_S2):
     """Arc length s(tau) on the grid: nominal speed, capped where the path curves, rate-limited."""
     s = np.zeros(len(v_nom))
     v_prev = 0.0
     cap_at = np.interp  # local alias
+    up, down = accel_m_s2 * GRID_DT, BRAKE_FACTOR * accel_m_s2 * GRID_DT
     for k in range(1, len(v_nom)):
         v = min(v_nom[k], float(cap_at(s[k - 1], ps, v_cap)))
-        v = min(v, v_prev + 1.0 * GRID_DT) if v > v_prev else max(v, v_prev - 1.5 * GRID_DT)
+        v = min(v, v_prev + up) if v > v_prev else max(v, v_prev - down)
         s[k] = min(s[k - 1] + v * GRID_DT, ps[-1])
         v_prev = v
     return s
@@ -384,7 +390,8 @@ def make_trajectory(world, spec, tau_end: float) -> Trajectory:
     tau = np.linspace(0.0, tau_fit, n)
     # smoothing below reaches ~0.6 s back in time: start moving that long after the still period
     ramp = _smoothstep((tau - still - 0.6) / ramp_s)
-    mod = 1.0 + (0.1 if rig == "wheeled" else 0.2) * np.clip(_sines(rng, tau, (5.0, 15.0), 2), -1.5, 1.5)
+    variation = m.speed_variation if m.speed_variation is not None else (0.1 if rig == "wheeled" else 0.2)
+    mod = 1.0 + variation * np.clip(_sines(rng, tau, (5.0, 15.0), 2), -1.5, 1.5)
     v_nom = speed * ramp * mod
     length = float(np.sum(v_nom) * GRID_DT)
     path = plan_path(world, 1.3 * length + 3.0, clearance, rng)
@@ -393,8 +400,10 @@ def make_trajectory(world, spec, tau_end: float) -> Trajectory:
     tangent = np.unwrap(np.arctan2(np.gradient(path[:, 1]), np.gradient(path[:, 0])))
     curvature = gaussian_filter1d(np.abs(np.gradient(tangent, ps)), 5.0)
     kappa = np.maximum(curvature, 1e-6)
-    v_cap = np.minimum(np.sqrt(LATERAL_ACCEL_M_S2[rig] / kappa), TURN_RATE_RAD_S[rig] / kappa)
-    s = _walk(v_nom, ps, v_cap)
+    lateral = m.lateral_accel_m_s2 if m.lateral_accel_m_s2 is not None else LATERAL_ACCEL_M_S2[rig]
+    turn_rate = np.deg2rad(m.turn_rate_deg_s) if m.turn_rate_deg_s is not None else TURN_RATE_RAD_S[rig]
+    v_cap = np.minimum(np.sqrt(lateral / kappa), turn_rate / kappa)
+    s = _walk(v_nom, ps, v_cap, m.accel_m_s2 if m.accel_m_s2 is not None else ACCEL_M_S2)
     # smooth the rate-limited speed (its acceleration is piecewise constant) before fitting splines
     v_walk = gaussian_filter1d(np.gradient(s, GRID_DT), 0.15 / GRID_DT, mode="nearest")
     s = np.minimum(np.concatenate([[0.0], np.cumsum(0.5 * (v_walk[1:] + v_walk[:-1]) * GRID_DT)]), ps[-1])
@@ -402,6 +411,10 @@ def make_trajectory(world, spec, tau_end: float) -> Trajectory:
     y = np.interp(s, ps, path[:, 1])
     # a real rig turns smoothly: low-pass the path direction along the path (0.3 m Gaussian)
     heading = np.interp(s, ps, gaussian_filter1d(tangent, 0.3 / 0.02, mode="nearest"))
+    if m.yaw_lowpass_s is not None:
+        # the filter looks ahead in time: hold the start heading while the rig is still
+        lp = gaussian_filter1d(heading, m.yaw_lowpass_s / GRID_DT, mode="nearest")
+        heading = heading[0] + (lp - heading[0]) * _smoothstep((tau - still) / ramp_s)
 
     if rig == "mav":
         mid, amp = 0.5 * (h_lo + h_hi), 0.5 * (h_hi - h_lo)
@@ -440,5 +453,12 @@ def make_trajectory(world, spec, tau_end: float) -> Trajectory:
         left = -acc[:, 0] * np.sin(yaw) + acc[:, 1] * np.cos(yaw)
         pitch = np.arctan2(fwd, g + acc[:, 2]) - pitch0
         roll = -np.arctan2(left, g + acc[:, 2])
+        if m.attitude_wobble_deg > 0:
+            # the attitude controller's small corrections, on a stream of their own
+            rng_w = np.random.default_rng([spec.seed, spec.trajectory_seed, 0x3B1])
+            wobble = np.deg2rad(m.attitude_wobble_deg) * ramp
+            yaw = yaw + wobble * _sines(rng_w, tau, WOBBLE_PERIOD_S, 3)
+            pitch = pitch + wobble * _sines(rng_w, tau, WOBBLE_PERIOD_S, 3)
+            roll = roll + wobble * _sines(rng_w, tau, WOBBLE_PERIOD_S, 3)
     ang_spline = _fit(tau, np.stack([yaw, pitch, roll], 1), dflt.knot_s)
     return Trajectory(pos_spline, ang_spline, R_HEADING_BODY[rig], tau_end, path)
