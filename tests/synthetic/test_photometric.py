@@ -1,4 +1,4 @@
-"""Photometric consistency: true depth and pose explain the next frame; a 10 % pose scale does not."""
+"""Photometric consistency: true depth and pose explain a nearby frame; a 10 % pose scale does not."""
 
 from __future__ import annotations
 
@@ -33,11 +33,15 @@ def _pair_error(seq, i, j, translation_scale):
     return float(err[visible].mean()), float(visible.float().mean()), float(np.linalg.norm(T_src_tgt[:3, 3]))
 
 
-def test_true_pose_explains_the_next_frame_and_a_scaled_one_does_not(mav_seq):
-    step = np.linalg.norm(np.diff(mav_seq.T_world_body[:, :3, 3], axis=0), axis=1)
+def test_true_pose_explains_a_nearby_frame_and_a_scaled_one_does_not(mav_seq):
+    # frames 0.3 s apart: the MAV flies in the middle of the room, the scene is metres away, and
+    # a 10 % scale of one 20 Hz step would move it by a fraction of a pixel at this resolution
+    gap = 6
+    p = mav_seq.T_world_body[:, :3, 3]
+    step = np.linalg.norm(p[gap:] - p[:-gap], axis=1)
     i = int(np.argmax(step))  # the pair with the largest baseline
-    e_true, frac, baseline = _pair_error(mav_seq, i, i + 1, 1.0)
-    e_scaled, _, _ = _pair_error(mav_seq, i, i + 1, 1.1)
+    e_true, frac, baseline = _pair_error(mav_seq, i, i + gap, 1.0)
+    e_scaled, _, _ = _pair_error(mav_seq, i, i + gap, 1.1)
     assert baseline > 0.02  # metres between the two views: a meaningful test
     assert frac > 0.5
     assert e_true < 0.02  # mean absolute error in [0, 1] intensity
