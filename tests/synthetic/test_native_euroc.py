@@ -168,7 +168,7 @@ def read_ply(path: Path) -> np.ndarray:
 
 def test_pointcloud_ply(asl, sequence):
     pts = read_ply(asl / "pointcloud0/data.ply")
-    assert pts.shape == (20_000, 3) and np.isfinite(pts).all()
+    assert pts.shape == (40_000, 3) and np.isfinite(pts).all()
     extent = pts.max(0) - pts.min(0)
     assert np.all(extent > 2.0) and np.all(extent < 40.0)  # a room, metres
     # the trajectory flies inside the scanned room

@@ -61,7 +61,7 @@ IMU_NOISE = {
     "accelerometer_random_walk": "3.0000e-3",
 }
 #: Points sampled on the scene surfaces for pointcloud0/data.ply, per preset.
-POINTCLOUD_POINTS = {"tiny": 20_000, "demo": 200_000, "full": 1_000_000}
+POINTCLOUD_POINTS = {"tiny": 40_000, "demo": 200_000, "full": 1_000_000}
 
 
 def cam0_camera():
