@@ -26,16 +26,21 @@ import numpy as np
 from scipy.interpolate import make_lsq_spline
 from scipy.ndimage import gaussian_filter1d
 
-from depthbench.core.errors import ConfigError
+from depthbench.core.errors import ConfigError, ShapeError
 from depthbench.synthetic.rigs import R_HEADING_BODY
 
-__all__ = ["Trajectory", "make_trajectory", "plan_path", "RIG_DEFAULTS"]
+__all__ = ["Trajectory", "MotionStatistics", "make_trajectory", "motion_statistics", "plan_path", "RIG_DEFAULTS"]
 
 GRID_DT = 0.005
-# Largest lateral acceleration in turns (m / s^2): speed is reduced where the path curves.
+# Defaults of MotionParams.lateral_accel_m_s2 (m / s^2): speed is reduced where the path curves.
 LATERAL_ACCEL_M_S2 = {"mav": 1.0, "wheeled": 0.3, "handheld": 0.8}
-# Largest rate of turn of the path direction (rad / s); look-around yaw comes on top.
+# Defaults of MotionParams.turn_rate_deg_s, here in rad / s; look-around yaw comes on top.
 TURN_RATE_RAD_S = {"mav": 0.7, "wheeled": 0.5, "handheld": 0.9}
+# Default of MotionParams.accel_m_s2 (speed-up along the path); braking is BRAKE_FACTOR times faster.
+ACCEL_M_S2 = 1.0
+BRAKE_FACTOR = 1.5
+# Range of the periods of the MAV's attitude wobble (MotionParams.attitude_wobble_deg), seconds.
+WOBBLE_PERIOD_S = (0.8, 2.5)
 
 
 @dataclass(frozen=True)
@@ -122,6 +127,82 @@ class Trajectory:
         return w_h @ self.R_heading_body  # R_hb^T w_h, row-wise
 
 
+@dataclass(frozen=True)
+class MotionStatistics:
+    """How fast a rig moves, over fixed time windows (as measured on the real datasets' ground truth).
+
+    Attributes:
+        window_s: the window length the rates were taken over, seconds.
+        num_windows: number of windows.
+        speed_median_m_s, speed_p90_m_s: median and 90th percentile of the windows' mean speed
+            (straight-line displacement over the window / window length), m / s.
+        angular_rate_median_deg_s, angular_rate_p90_deg_s: the same for the rotation angle of
+            ``R_world_body`` across the window, deg / s.
+        extent_m: (x, y, z) peak-to-peak range of the positions, metres.
+    """
+
+    window_s: float
+    num_windows: int
+    speed_median_m_s: float
+    speed_p90_m_s: float
+    angular_rate_median_deg_s: float
+    angular_rate_p90_deg_s: float
+    extent_m: tuple[float, float, float]
+
+
+def motion_statistics(source, t_s, *, window_s: float = 0.1) -> MotionStatistics:
+    """Speed and angular-rate statistics over consecutive ``window_s`` windows, and the extent.
+
+    Args:
+        source: a :class:`Trajectory` (evaluated at ``t_s``) or (N, 4, 4) float64 ``T_world_body``
+            poses at ``t_s`` (metres).
+        t_s: (N,) float64 strictly increasing sample times, seconds (``tau`` for a Trajectory).
+        window_s: window length, seconds. Windows run from one sample to the first sample at least
+            ``window_s`` later (within 1 us) and follow each other without overlap; rates are
+            divided by the actual span.
+    Returns:
+        :class:`MotionStatistics`.
+    """
+    t = np.asarray(t_s, np.float64)
+    if t.ndim != 1 or len(t) < 2:
+        raise ShapeError(f"motion_statistics: t_s must have shape (N,) with N >= 2, got {t.shape}")
+    if not (np.isfinite(t).all() and (np.diff(t) > 0).all()):
+        raise ConfigError("motion_statistics: t_s must be finite and strictly increasing")
+    if not (np.isfinite(window_s) and window_s > 0):
+        raise ConfigError(f"motion_statistics: window_s must be > 0, got {window_s!r}")
+    if isinstance(source, Trajectory):
+        T = source.T_world_body(t)
+    else:
+        T = np.asarray(source, np.float64)
+        if T.shape != (len(t), 4, 4):
+            raise ShapeError(f"motion_statistics: poses must have shape ({len(t)}, 4, 4), got {T.shape}")
+    idx = [0]
+    while True:
+        j = int(np.searchsorted(t, t[idx[-1]] + window_s - 1e-6, side="left"))
+        if j >= len(t):
+            break
+        idx.append(j)
+    if len(idx) < 2:
+        raise ConfigError(f"motion_statistics: the samples span {t[-1] - t[0]:.3f} s, less than one "
+                          f"{window_s} s window")
+    idx = np.asarray(idx)
+    dt = np.diff(t[idx])
+    p = T[idx, :3, 3]
+    speed = np.linalg.norm(np.diff(p, axis=0), axis=1) / dt
+    R = T[idx, :3, :3]
+    R_rel = np.einsum("nji,njk->nik", R[:-1], R[1:])  # R_a^T R_b
+    cos2 = np.trace(R_rel, axis1=1, axis2=2) - 1.0  # 2 cos(angle)
+    skew = R_rel - np.transpose(R_rel, (0, 2, 1))
+    sin2 = np.linalg.norm(np.stack([skew[:, 2, 1], skew[:, 0, 2], skew[:, 1, 0]], 1), axis=1)  # 2 sin(angle)
+    rate = np.rad2deg(np.arctan2(sin2, cos2)) / dt
+    ext = np.ptp(T[:, :3, 3], axis=0)
+    return MotionStatistics(
+        window_s=float(window_s), num_windows=len(dt),
+        speed_median_m_s=float(np.median(speed)), speed_p90_m_s=float(np.percentile(speed, 90)),
+        angular_rate_median_deg_s=float(np.median(rate)), angular_rate_p90_deg_s=float(np.percentile(rate, 90)),
+        extent_m=(float(ext[0]), float(ext[1]), float(ext[2])))
+
+
 def _euler_zyx(yaw, pitch, roll) -> np.ndarray:
     cy, sy = np.cos(yaw), np.sin(yaw)
     cp, sp = np.cos(pitch), np.sin(pitch)
@@ -147,12 +228,14 @@ def plan_path(world, length_m: float, clearance_m: float, rng: np.random.Generat
     """A smooth plan-view path (K, 2) with ~2 cm spacing, at least ``length_m`` long, in free space.
 
     Lowers the clearance (down to 60 %) when the free space is too tight for the requested one.
+    Where the world keeps a flight region (``world.flight_region``), the path stays inside it:
+    the clearance is then measured to the region's edge as well (``world.plan_clearance_m``).
     """
     from scipy.ndimage import label
 
     for attempt in range(tries):
         clear = clearance_m * (1.0 - 0.4 * min(attempt, 8) / 8)
-        free = world.clearance_m >= clear
+        free = world.plan_clearance_m >= clear
         lab, n = label(free)
         if n == 0:
             continue
@@ -171,7 +254,7 @@ def plan_path(world, length_m: float, clearance_m: float, rng: np.random.Generat
             dense = _resample(_chaikin(path, 4), 0.02)
             if sigma_m > 0:
                 dense = _resample(gaussian_filter1d(dense, sigma_m / 0.02, axis=0, mode="nearest"), 0.02)
-            if (world.clearance_at(dense) >= 0.75 * clear).all():
+            if (world.plan_clearance_at(dense) >= 0.75 * clear).all():
                 return dense
     raise ConfigError(f"world {world.name}: no free path of {length_m:.1f} m with clearance {clearance_m} m")
 
@@ -179,11 +262,11 @@ def plan_path(world, length_m: float, clearance_m: float, rng: np.random.Generat
 def _segment_clear(world, a, b, clear) -> bool:
     n = max(2, int(np.linalg.norm(b - a) / 0.04) + 1)
     seg = a[None] + np.linspace(0, 1, n)[:, None] * (b - a)[None]
-    return bool((world.clearance_at(seg) >= clear).all())
+    return bool((world.plan_clearance_at(seg) >= clear).all())
 
 
 def _waypoints(world, pts, length_m, hop, clear, rng):
-    weights = world.clearance_at(pts).astype(np.float64)
+    weights = world.plan_clearance_at(pts).astype(np.float64)
     start = pts[rng.choice(len(pts), p=weights / weights.sum())]
     way = [start]
     heading = rng.uniform(-np.pi, np.pi)
@@ -241,14 +324,15 @@ def _resample(p: np.ndarray, step: float) -> np.ndarray:
 # ----------------------------------------------------------------------------------------------
 
 
-def _walk(v_nom, ps, v_cap):
+def _walk(v_nom, ps, v_cap, accel_m_s2=ACCEL_M_S2):
     """Arc length s(tau) on the grid: nominal speed, capped where the path curves, rate-limited."""
     s = np.zeros(len(v_nom))
     v_prev = 0.0
     cap_at = np.interp  # local alias
+    up, down = accel_m_s2 * GRID_DT, BRAKE_FACTOR * accel_m_s2 * GRID_DT
     for k in range(1, len(v_nom)):
         v = min(v_nom[k], float(cap_at(s[k - 1], ps, v_cap)))
-        v = min(v, v_prev + 1.0 * GRID_DT) if v > v_prev else max(v, v_prev - 1.5 * GRID_DT)
+        v = min(v, v_prev + up) if v > v_prev else max(v, v_prev - down)
         s[k] = min(s[k - 1] + v * GRID_DT, ps[-1])
         v_prev = v
     return s
@@ -306,7 +390,8 @@ def make_trajectory(world, spec, tau_end: float) -> Trajectory:
     tau = np.linspace(0.0, tau_fit, n)
     # smoothing below reaches ~0.6 s back in time: start moving that long after the still period
     ramp = _smoothstep((tau - still - 0.6) / ramp_s)
-    mod = 1.0 + (0.1 if rig == "wheeled" else 0.2) * np.clip(_sines(rng, tau, (5.0, 15.0), 2), -1.5, 1.5)
+    variation = m.speed_variation if m.speed_variation is not None else (0.1 if rig == "wheeled" else 0.2)
+    mod = 1.0 + variation * np.clip(_sines(rng, tau, (5.0, 15.0), 2), -1.5, 1.5)
     v_nom = speed * ramp * mod
     length = float(np.sum(v_nom) * GRID_DT)
     path = plan_path(world, 1.3 * length + 3.0, clearance, rng)
@@ -315,8 +400,10 @@ def make_trajectory(world, spec, tau_end: float) -> Trajectory:
     tangent = np.unwrap(np.arctan2(np.gradient(path[:, 1]), np.gradient(path[:, 0])))
     curvature = gaussian_filter1d(np.abs(np.gradient(tangent, ps)), 5.0)
     kappa = np.maximum(curvature, 1e-6)
-    v_cap = np.minimum(np.sqrt(LATERAL_ACCEL_M_S2[rig] / kappa), TURN_RATE_RAD_S[rig] / kappa)
-    s = _walk(v_nom, ps, v_cap)
+    lateral = m.lateral_accel_m_s2 if m.lateral_accel_m_s2 is not None else LATERAL_ACCEL_M_S2[rig]
+    turn_rate = np.deg2rad(m.turn_rate_deg_s) if m.turn_rate_deg_s is not None else TURN_RATE_RAD_S[rig]
+    v_cap = np.minimum(np.sqrt(lateral / kappa), turn_rate / kappa)
+    s = _walk(v_nom, ps, v_cap, m.accel_m_s2 if m.accel_m_s2 is not None else ACCEL_M_S2)
     # smooth the rate-limited speed (its acceleration is piecewise constant) before fitting splines
     v_walk = gaussian_filter1d(np.gradient(s, GRID_DT), 0.15 / GRID_DT, mode="nearest")
     s = np.minimum(np.concatenate([[0.0], np.cumsum(0.5 * (v_walk[1:] + v_walk[:-1]) * GRID_DT)]), ps[-1])
@@ -324,6 +411,10 @@ def make_trajectory(world, spec, tau_end: float) -> Trajectory:
     y = np.interp(s, ps, path[:, 1])
     # a real rig turns smoothly: low-pass the path direction along the path (0.3 m Gaussian)
     heading = np.interp(s, ps, gaussian_filter1d(tangent, 0.3 / 0.02, mode="nearest"))
+    if m.yaw_lowpass_s is not None:
+        # the filter looks ahead in time: hold the start heading while the rig is still
+        lp = gaussian_filter1d(heading, m.yaw_lowpass_s / GRID_DT, mode="nearest")
+        heading = heading[0] + (lp - heading[0]) * _smoothstep((tau - still) / ramp_s)
 
     if rig == "mav":
         mid, amp = 0.5 * (h_lo + h_hi), 0.5 * (h_hi - h_lo)
@@ -362,5 +453,12 @@ def make_trajectory(world, spec, tau_end: float) -> Trajectory:
         left = -acc[:, 0] * np.sin(yaw) + acc[:, 1] * np.cos(yaw)
         pitch = np.arctan2(fwd, g + acc[:, 2]) - pitch0
         roll = -np.arctan2(left, g + acc[:, 2])
+        if m.attitude_wobble_deg > 0:
+            # the attitude controller's small corrections, on a stream of their own
+            rng_w = np.random.default_rng([spec.seed, spec.trajectory_seed, 0x3B1])
+            wobble = np.deg2rad(m.attitude_wobble_deg) * ramp
+            yaw = yaw + wobble * _sines(rng_w, tau, WOBBLE_PERIOD_S, 3)
+            pitch = pitch + wobble * _sines(rng_w, tau, WOBBLE_PERIOD_S, 3)
+            roll = roll + wobble * _sines(rng_w, tau, WOBBLE_PERIOD_S, 3)
     ang_spline = _fit(tau, np.stack([yaw, pitch, roll], 1), dflt.knot_s)
     return Trajectory(pos_spline, ang_spline, R_HEADING_BODY[rig], tau_end, path)
