@@ -1,10 +1,14 @@
-"""Parameter count, float16 size and CPU forward time of every registered depth network.
+"""Parameter count, size, and CPU frames/s of every registered depth network: eval forward vs inference path.
 
-For each network: parameters, state_dict entries, float16 checkpoint size, and the forward
-time (no gradient, eval mode) of one 1x3xHxW image — one warm-up call, then the median of
-``--repeats`` calls.
+For each network: parameters, state_dict entries, float16 checkpoint size, then the frames/s of
+one 1x3xHxW image (one warm-up call, then the median of ``--repeats`` calls), *before* = the
+plain eval-mode forward under ``torch.no_grad``, *after* = the inference path (batch norm
+folded, channels_last, ``torch.inference_mode``; :mod:`depthbench.methods.networks.inference`),
+their ratio, and the largest difference of the two outputs relative to the largest output
+magnitude (``max |after - before| / max |before|``; target <= 1e-5). Batch-norm statistics are
+randomised (seed 0) so that folding is exercised with non-trivial values.
 
-    python benchmarks/bench_networks.py [--height 256 --width 384 --repeats 3 --threads N]
+    python benchmarks/bench_networks.py [--height 256 --width 384 --repeats 5 --threads N]
 """
 
 from __future__ import annotations
@@ -16,32 +20,63 @@ import time
 import torch
 
 from depthbench.methods.networks import NETWORKS, build_network
+from depthbench.methods.networks.inference import max_relative_difference, set_inference_threads
+
+
+def _median_seconds(fn, repeats: int) -> float:
+    fn()
+    times = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - start)
+    return statistics.median(times)
+
+
+def randomise_batchnorm(net: torch.nn.Module, seed: int = 0) -> None:
+    """Give every batch norm of ``net`` random statistics and affine parameters (reproducible)."""
+    g = torch.Generator().manual_seed(seed)
+    with torch.no_grad():
+        for m in net.modules():
+            if isinstance(m, torch.nn.BatchNorm2d):
+                n = m.num_features
+                m.running_mean.copy_(0.2 * torch.randn(n, generator=g))
+                m.running_var.copy_(0.5 + torch.rand(n, generator=g))
+                m.weight.copy_(0.5 + torch.rand(n, generator=g))
+                m.bias.copy_(0.1 * torch.randn(n, generator=g))
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--height", type=int, default=256)
     parser.add_argument("--width", type=int, default=384)
-    parser.add_argument("--repeats", type=int, default=3)
-    parser.add_argument("--threads", type=int, default=0, help="torch threads (0 = torch's default)")
+    parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--threads", type=int, default=0, help="torch threads (0 = one per available core)")
     args = parser.parse_args()
     if args.threads:
         torch.set_num_threads(args.threads)
+    else:
+        set_inference_threads()
+    torch.manual_seed(0)
     image = torch.rand(1, 3, args.height, args.width, generator=torch.Generator().manual_seed(0))
     print(f"input 1x3x{args.height}x{args.width}, {torch.get_num_threads()} threads, torch {torch.__version__}")
-    print(f"{'network':<14} {'parameters':>12} {'keys':>5} {'fp16 MB':>8} {'forward s':>10}")
+    print(f"{'network':<14} {'parameters':>12} {'keys':>5} {'fp16 MB':>8} {'before fps':>10} {'after fps':>10} "
+          f"{'ratio':>6} {'max rel diff':>12}")
     for name in NETWORKS.names():
+        if name == "hf":  # needs a model directory
+            continue
         net = build_network(name).eval()
+        randomise_batchnorm(net)
         params = net.num_parameters()
-        times = []
         with torch.no_grad():
-            net(image)
-            for _ in range(args.repeats):
-                start = time.perf_counter()
-                net(image)
-                times.append(time.perf_counter() - start)
-        print(f"{name:<14} {params:>12,} {len(net.state_dict()):>5} {2 * params / 1e6:>8.1f} "
-              f"{statistics.median(times):>10.3f}")
+            reference = net(image)
+            before = _median_seconds(lambda net=net: net(image), args.repeats)
+        with torch.inference_mode():
+            fast = net(image)
+            after = _median_seconds(lambda net=net: net(image), args.repeats)
+        diff = max_relative_difference(fast, reference)
+        print(f"{name:<14} {params:>12,} {len(net.state_dict()):>5} {2 * params / 1e6:>8.1f} {1 / before:>10.2f} "
+              f"{1 / after:>10.2f} {before / after:>5.2f}x {diff:>12.1e}", flush=True)
 
 
 if __name__ == "__main__":

@@ -223,14 +223,17 @@ def load_run(run_dir: Path):
 def _load_run(run_dir: Path, size: tuple[int, int] | None) -> Model:
     import torch
 
+    from depthbench.methods.networks.inference import set_inference_threads
+
     method, method_cls, predictor, cfg = load_run(run_dir)
+    set_inference_threads()
     if getattr(method_cls, "uses_sparse", False):
         raise InputError(run_dir, f"method {method!r} needs sparse depth for every image: predict it on a sequence "
                                   "with --data FILE.h5")
     run_size = cfg.data.resize if hasattr(cfg, "data") else None
     long_side = max(run_size) if run_size else NETWORK_LONG_SIDE
 
-    @torch.no_grad()
+    @torch.inference_mode()
     def predict(rgb: np.ndarray, K: np.ndarray) -> np.ndarray:
         h, w = size or working_size(rgb.shape[0], rgb.shape[1], long_side)
         x = _to_tensor(rgb, (h, w))
@@ -244,11 +247,13 @@ def _load_run(run_dir: Path, size: tuple[int, int] | None) -> Model:
 def _load_network(name: str, checkpoint: str, size: tuple[int, int] | None) -> Model:
     import torch
 
+    from depthbench.methods.networks.inference import set_inference_threads
     from depthbench.methods.selfsup import load_network
 
     net = load_network(name, checkpoint).eval()
+    set_inference_threads()
 
-    @torch.no_grad()
+    @torch.inference_mode()
     def predict(rgb: np.ndarray, K: np.ndarray) -> np.ndarray:
         h, w = size or working_size(rgb.shape[0], rgb.shape[1], NETWORK_LONG_SIDE)
         return _back(net(_to_tensor(rgb, (h, w))).float(), rgb.shape[:2])

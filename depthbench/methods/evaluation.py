@@ -31,14 +31,20 @@ SAMPLES_PER_RUN = 4
 CLOUD_FRAMES = 24
 
 
-@torch.no_grad()
+@torch.inference_mode()
 def predict_sequence(predict: Predictor, path: Path, *, size: tuple[int, int] | None, frames: np.ndarray,
                      sparse_source: str | None = None, batch: int = 8,
                      device: torch.device | str = "cpu") -> np.ndarray:
     """(n, h, w) float32 predicted depth (metres) of ``frames`` of one sequence.
 
-    The images, K and extras are given to ``predict`` on ``device`` (where its networks are).
+    The images, K and extras are given to ``predict`` on ``device`` (where its networks are),
+    under ``torch.inference_mode`` with one torch thread per available core: the depth networks
+    take their inference path (batch norm folded, channels_last;
+    :mod:`~depthbench.methods.networks.inference`).
     """
+    from depthbench.methods.networks.inference import set_inference_threads
+
+    set_inference_threads()
     ds = SnippetDataset([path], offsets=(0,), sparse_source=sparse_source, size=size, candidates=[frames])
     out = []
     for start in range(0, len(ds), batch):

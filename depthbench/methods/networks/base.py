@@ -100,11 +100,35 @@ class DepthNetwork(nn.Module):
                 DistributedDataParallel wrapper sees the call).
         Returns:
             (B, 1, H, W) relative inverse depth, non-negative, same dtype as ``image``.
+
+        In eval mode under ``torch.inference_mode`` the call goes to :meth:`inference_copy`
+        (equal to float rounding, faster).
         """
+        if not self.training and torch.is_inference_mode_enabled() \
+                and not self.__dict__.get("_is_inference_copy", False):
+            out = self.inference_copy()(image.contiguous(memory_format=torch.channels_last),
+                                        multiscale=multiscale)
+            return [o.contiguous() for o in out] if multiscale else out.contiguous()
         if multiscale:
             return self.forward_multiscale(image)
         check_image(image, self.multiple_of, min_size=self.min_size)
         return self.predict(self.normalise(image))
+
+    def inference_copy(self) -> DepthNetwork:
+        """This network's inference copy (batch norm folded, channels_last; see
+        :mod:`~depthbench.methods.networks.inference`), cached and rebuilt when a parameter or
+        buffer changed since it was made. ``forward`` uses it under ``torch.inference_mode`` in
+        eval mode.
+        """
+        from depthbench.methods.networks.inference import inference_network
+
+        key = tuple((t.data_ptr(), t._version, t.dtype, t.device)
+                    for t in (*self.parameters(), *self.buffers()))
+        cached = self.__dict__.get("_inference_cache")
+        if cached is None or cached[0] != key:
+            with torch.inference_mode(False):
+                self.__dict__["_inference_cache"] = (key, inference_network(self))
+        return self.__dict__["_inference_cache"][1]
 
     def forward_multiscale(self, image: torch.Tensor) -> list[torch.Tensor]:
         """Predictions at several scales, finest first: element ``s`` is (B, 1, H/2^s, W/2^s).
