@@ -9,6 +9,7 @@ metric point cloud into the run directory.
 
 from __future__ import annotations
 
+import tempfile
 from collections.abc import Callable
 from pathlib import Path
 
@@ -18,8 +19,10 @@ import torch
 from depthbench.datasets.format import Sequence
 from depthbench.datasets.loader import SnippetDataset
 from depthbench.metrics import combine_results, evaluate, protocol_for
+from depthbench.metrics.evaluate import Evaluator, default_bin_edges
 
-__all__ = ["Predictor", "predict_sequence", "evaluate_and_record", "SAMPLES_PER_RUN", "CLOUD_FRAMES"]
+__all__ = ["Predictor", "predict_sequence", "iter_predictions", "evaluate_and_record", "SAMPLES_PER_RUN",
+           "CLOUD_FRAMES", "EVAL_CHUNK"]
 
 #: Predictor signature: (images (B, 3, h, w) float32 in [0, 1], K (B, 3, 3) float32 pixels,
 #: extras dict of batch tensors) -> (B, h, w) float32 depth in metres (> 0 where predicted).
@@ -29,13 +32,13 @@ Predictor = Callable[[torch.Tensor, torch.Tensor, dict], torch.Tensor]
 SAMPLES_PER_RUN = 4
 #: Consecutive-ish test frames whose predictions are kept to fuse the metric point cloud.
 CLOUD_FRAMES = 24
+#: Frames scored per metrics-engine batch (the chunks the evaluation streams in).
+EVAL_CHUNK = 16
 
 
-@torch.inference_mode()
-def predict_sequence(predict: Predictor, path: Path, *, size: tuple[int, int] | None, frames: np.ndarray,
-                     sparse_source: str | None = None, batch: int = 8,
-                     device: torch.device | str = "cpu") -> np.ndarray:
-    """(n, h, w) float32 predicted depth (metres) of ``frames`` of one sequence.
+def iter_predictions(predict: Predictor, path: Path, *, size: tuple[int, int] | None, frames: np.ndarray,
+                     sparse_source: str | None = None, batch: int = 8, device: torch.device | str = "cpu"):
+    """Yield ``(frame_indices (b,), depth (b, h, w) float32 metres)`` of ``frames``, ``batch`` at a time.
 
     The images, K and extras are given to ``predict`` on ``device`` (where its networks are),
     under ``torch.inference_mode`` with one torch thread per available core: the depth networks
@@ -45,15 +48,42 @@ def predict_sequence(predict: Predictor, path: Path, *, size: tuple[int, int] | 
     from depthbench.methods.networks.inference import set_inference_threads
 
     set_inference_threads()
+    frames = np.asarray(frames)
     ds = SnippetDataset([path], offsets=(0,), sparse_source=sparse_source, size=size, candidates=[frames])
-    out = []
     for start in range(0, len(ds), batch):
         items = [ds[k] for k in range(start, min(len(ds), start + batch))]
-        images = torch.stack([it["images"][0] for it in items]).to(device)
-        K = torch.stack([it["K"] for it in items]).to(device)
-        extras = {k: torch.stack([it[k] for it in items]).to(device) for k in ("sparse_depth_m",) if k in items[0]}
-        out.append(predict(images, K, extras).float().cpu().numpy())
+        with torch.inference_mode():
+            images = torch.stack([it["images"][0] for it in items]).to(device)
+            K = torch.stack([it["K"] for it in items]).to(device)
+            extras = {k: torch.stack([it[k] for it in items]).to(device) for k in ("sparse_depth_m",)
+                      if k in items[0]}
+            depth = predict(images, K, extras).float().cpu().numpy()
+        yield frames[start:start + len(items)], depth
+
+
+def predict_sequence(predict: Predictor, path: Path, *, size: tuple[int, int] | None, frames: np.ndarray,
+                     sparse_source: str | None = None, batch: int = 8,
+                     device: torch.device | str = "cpu") -> np.ndarray:
+    """(n, h, w) float32 predicted depth (metres) of ``frames`` of one sequence (see :func:`iter_predictions`)."""
+    out = [d for _, d in iter_predictions(predict, path, size=size, frames=frames, sparse_source=sparse_source,
+                                          batch=batch, device=device)]
     return np.concatenate(out) if out else np.zeros((0, 1, 1), np.float32)
+
+
+def _chunks(predict: Predictor, path: Path, seq: Sequence, frames: np.ndarray, *, size, sparse_source, device):
+    """Yield ``(frames (b,), pred (b, h, w), gt (b, H, W))`` numpy chunks of :data:`EVAL_CHUNK` frames."""
+    pending_f, pending_d = [], []
+    stream = iter_predictions(predict, path, size=size, frames=frames, sparse_source=sparse_source, device=device)
+    for f, d in stream:
+        pending_f.append(f)
+        pending_d.append(d)
+        while sum(len(x) for x in pending_f) >= EVAL_CHUNK:
+            fa, da = np.concatenate(pending_f), np.concatenate(pending_d)
+            yield fa[:EVAL_CHUNK], da[:EVAL_CHUNK], seq.read_depth(fa[:EVAL_CHUNK])
+            pending_f, pending_d = [fa[EVAL_CHUNK:]], [da[EVAL_CHUNK:]]
+    if pending_f and sum(len(x) for x in pending_f):
+        fa, da = np.concatenate(pending_f), np.concatenate(pending_d)
+        yield fa, da, seq.read_depth(fa)
 
 
 def evaluate_and_record(predict: Predictor, test_paths: list[Path], *, dataset: str, writer,
@@ -64,6 +94,12 @@ def evaluate_and_record(predict: Predictor, test_paths: list[Path], *, dataset: 
 
     Test sequences without GT depth (users' own recordings) are not scored; when none has GT the
     result is empty (the run is trained but not scored).
+
+    The frames stream through the metrics engine in chunks of :data:`EVAL_CHUNK`, every scaling
+    fed from one prediction pass: only the per-frame rows, the figure samples and the point-cloud
+    frames are kept, so memory does not grow with the sequence length. ``median-seq`` needs its
+    sequence ratio before scoring: its predictions are spilled to a temporary file on disk and
+    read back in a second pass.
 
     Returns:
         ``{scaling: EvalResult}``; the results are also given to ``writer`` (a RunWriter), with
@@ -77,28 +113,58 @@ def evaluate_and_record(predict: Predictor, test_paths: list[Path], *, dataset: 
     for k, path in enumerate(scored):
         seq = Sequence(path)
         frames = np.arange(0, seq.num_frames, eval_stride)
-        pred = predict_sequence(predict, path, size=size, frames=frames, sparse_source=sparse_source, device=device)
-        gt = seq.read_depth(frames)
         keep = set(frames[np.linspace(0, len(frames) - 1, min(SAMPLES_PER_RUN, len(frames))).astype(int)].tolist()) \
             if k == 0 else set()
-
-        def batches(pred=pred, gt=gt, frames=frames):
-            for s in range(0, len(frames), 16):
-                yield frames[s:s + 16], torch.from_numpy(pred[s:s + 16]), torch.from_numpy(gt[s:s + 16])
-
+        want_cloud = not cloud_written and primary in scalings and pose_source_for_cloud in seq.pose_sources
+        pick = np.linspace(0, len(frames) - 1, min(CLOUD_FRAMES, len(frames))).astype(int) if want_cloud \
+            else np.zeros(0, int)
+        cloud_frames = set(frames[pick].tolist())
+        streamed = [s for s in scalings if s != "median-seq"]
+        evaluators = {s: Evaluator(protocol_for(dataset, scaling=s), bin_edges_m=_edges(dataset, s),
+                                   keep_frames=keep if s == primary else ()) for s in streamed}
+        gt_kept: dict[int, np.ndarray] = {}
+        cloud_pred: dict[int, np.ndarray] = {}
+        with tempfile.TemporaryDirectory(prefix="depthbench-eval-") as tmp:
+            spill = None
+            for f, d, g in _chunks(predict, path, seq, frames, size=size, sparse_source=sparse_source,
+                                   device=device):
+                pred_t, gt_t = torch.from_numpy(d), torch.from_numpy(g)
+                for ev in evaluators.values():
+                    ev.add(f, pred_t, gt_t, sequence=seq.sequence)
+                for j, i in enumerate(f.tolist()):
+                    if i in keep:
+                        gt_kept[i] = g[j].copy()
+                    if i in cloud_frames:
+                        cloud_pred[i] = d[j].copy()
+                if "median-seq" in scalings:
+                    if spill is None:
+                        spill = np.lib.format.open_memmap(Path(tmp) / "pred.npy", mode="w+", dtype=np.float32,
+                                                          shape=(len(frames), *d.shape[1:]))
+                        written = 0
+                    spill[written:written + len(f)] = d
+                    written += len(f)
+            results = {s: ev.result() for s, ev in evaluators.items()}
+            if "median-seq" in scalings:
+                results["median-seq"] = _evaluate_spilled(spill, seq, frames, dataset,
+                                                          keep if primary == "median-seq" else set())
+                if primary == "median-seq":
+                    for i in cloud_frames:
+                        cloud_pred[i] = np.array(spill[list(frames).index(i)])
+            del spill
         for scaling in scalings:
-            result = evaluate(batches, protocol_for(dataset, scaling=scaling), sequence=seq.sequence,
-                              keep_frames=keep if scaling == primary else ())
+            result = results[scaling]
             per_scaling[scaling].append(result)
             if scaling == primary:
                 images = seq.read_images(sorted(keep)) if keep else None
                 for j, f in enumerate(sorted(keep)):
                     img = images[j][..., 0] if images.shape[-1] == 1 else images[j]
-                    writer.write_samples(int(f), image=img, gt_m=gt[list(frames).index(f)],
+                    writer.write_samples(int(f), image=img, gt_m=gt_kept[f],
                                          pred_m=result.samples[(seq.sequence, int(f))], sequence=seq.sequence,
                                          scaling=scaling)
-                if not cloud_written and pose_source_for_cloud in seq.pose_sources:
-                    _write_cloud(writer, seq, pred, frames, result, size, pose_source_for_cloud)
+                if want_cloud:
+                    pred_pick = np.stack([cloud_pred[int(i)] for i in frames[pick]])
+                    _write_cloud(writer, seq, pred_pick, frames[pick], result, size, pose_source_for_cloud,
+                                 pick)
                     cloud_written = True
     results = {s: combine_results(r) for s, r in per_scaling.items()}
     for r in results.values():
@@ -106,21 +172,41 @@ def evaluate_and_record(predict: Predictor, test_paths: list[Path], *, dataset: 
     return results
 
 
-def _write_cloud(writer, seq: Sequence, pred: np.ndarray, frames: np.ndarray, result, size, pose_source: str):
-    """Predicted depth (aligned as scored) of up to CLOUD_FRAMES test frames, with poses and K."""
+def _edges(dataset: str, scaling: str):
+    return default_bin_edges(protocol_for(dataset, scaling=scaling))
+
+
+def _evaluate_spilled(spill: np.ndarray | None, seq: Sequence, frames: np.ndarray, dataset: str, keep: set):
+    """The ``median-seq`` result of predictions spilled to disk (two passes of :func:`evaluate`)."""
+
+    def batches():
+        for s in range(0, len(frames), EVAL_CHUNK):
+            idx = frames[s:s + EVAL_CHUNK]
+            pred = np.zeros((0, 1, 1), np.float32) if spill is None else np.array(spill[s:s + EVAL_CHUNK])
+            yield idx, torch.from_numpy(pred), torch.from_numpy(seq.read_depth(idx))
+
+    return evaluate(batches, protocol_for(dataset, scaling="median-seq"), sequence=seq.sequence, keep_frames=keep)
+
+
+def _write_cloud(writer, seq: Sequence, pred_pick: np.ndarray, frames_pick: np.ndarray, result, size,
+                 pose_source: str, pick: np.ndarray):
+    """Predicted depth (aligned as scored) of up to CLOUD_FRAMES test frames, with poses and K.
+
+    ``pred_pick`` (n, h, w) float32 metres are the predictions of ``frames_pick``, the rows
+    ``pick`` of the sequence's scored frames (and of ``result.frames``).
+    """
     from depthbench.geometry.cameras import resize_intrinsics
 
-    pick = np.linspace(0, len(frames) - 1, min(CLOUD_FRAMES, len(frames))).astype(int)
     scale = result.frames["scale"][pick] if result.scaling in ("median", "median-seq") else np.ones(len(pick))
     scale = np.where(np.isfinite(scale), scale, 1.0)
-    depth = pred[pick] * scale[:, None, None].astype(np.float32)
+    depth = pred_pick * scale[:, None, None].astype(np.float32)
     h, w = depth.shape[1:]
     K = resize_intrinsics(seq.K, (seq.height, seq.width), (h, w))
     import cv2
 
-    imgs = seq.read_images(frames[pick])
+    imgs = seq.read_images(frames_pick)
     imgs = np.stack([cv2.resize(im, (w, h), interpolation=cv2.INTER_AREA).reshape(h, w, -1) for im in imgs])
     if imgs.shape[-1] == 1:
         imgs = np.repeat(imgs, 3, axis=-1)
-    writer.write_point_cloud_source(depth, seq.poses(pose_source)[frames[pick]], K, image=imgs,
-                                    frames=frames[pick], sequence=seq.sequence)
+    writer.write_point_cloud_source(depth, seq.poses(pose_source)[frames_pick], K, image=imgs,
+                                    frames=frames_pick, sequence=seq.sequence)
