@@ -9,7 +9,8 @@
    ``/vins_estimator/keyframe_point`` topic, sparse source ``vins``), as a user of real data does;
 3. the release teacher and student are used (committed, or cached; pretrained only if neither
    exists);
-4. every method and SelfTune's ablations run with the ``cpu`` preset;
+4. every method and SelfTune's ablations run with the ``cpu`` preset, and the scale-recovery
+   ladder of each dataset (``depthbench diagnose scale``; Table V);
 5. ``depthbench report`` writes the tables and figures into ``OUT/leaderboards`` (never the
    committed ``leaderboards/`` unless asked: ``make leaderboards``).
 
@@ -74,6 +75,8 @@ def _jobs(args, out) -> list[list[tuple[str, list[str]]]]:
     What is done is not redone (unless ``--fresh``): native data and sequence files that exist,
     complete runs. An interrupted run (``<id>.partial``) starts over (``--force``).
     """
+    from depthbench.cli.jobs import ladder_jobs, pending_run
+
     frames = args.frames or (48 if args.quick else 120)
     datasets = DATASETS[:1] if args.quick else DATASETS
     native, data, runs = out / "native", out / "data", out / "runs"
@@ -121,26 +124,13 @@ def _jobs(args, out) -> list[list[tuple[str, list[str]]]]:
         if name == "euroc" and not args.quick:
             method_jobs.append(("teacher-median teacher=depth euroc", ["run", "teacher-median", "--ablation",
                                                                        "teacher=depth", *data_args, *common]))
-    method_jobs = [job for job in (_run_job(j, args.fresh) for j in method_jobs) if job is not None]
+        if not args.quick:  # Table V: the scale-recovery ladder (SelfTune full and Monodepth2 are above)
+            method_jobs += ladder_jobs(name, data_args, common, references=False)
+    method_jobs = [job for job in (pending_run(j, args.fresh) for j in method_jobs) if job is not None]
     # longest first, so the pool finishes together
-    method_jobs.sort(key=lambda j: 0 if ("selftune" in j[0] or "monodepth2" in j[0] or "sparse" in j[0]) else 1)
+    method_jobs.sort(key=lambda j: 0 if any(k in j[0] for k in ("selftune", "monodepth2", "sparse", "ladder D"))
+                     else 1)
     return [synth, prepare, method_jobs]
-
-
-def _run_job(job: tuple[str, list[str]], fresh: bool) -> tuple[str, list[str]] | None:
-    """The job as it must run: None if its run is complete (and not ``fresh``), with ``--force``
-    if it is to be redone or was interrupted (its directory is that of 'depthbench run')."""
-    from depthbench.cli.main import build_parser
-    from depthbench.cli.run import plan
-    from depthbench.core.io import partial_name
-
-    label, argv = job
-    _, _, run_dir, _ = plan(build_parser().parse_args(argv))
-    if (run_dir / "summary.json").exists() and not fresh:
-        return None
-    if fresh or run_dir.exists() or partial_name(run_dir).exists():
-        return label, [*argv, "--force"]
-    return job
 
 
 def _report_argv(args, out) -> list[str]:
@@ -189,43 +179,11 @@ def _pretrain_missing(missing: list[str], out) -> list[tuple[str, list[str]]]:
             for name in missing]
 
 
-def _run_stage(label: str, jobs: list[tuple[str, list[str]]], parallel: int) -> float:
-    import os
-    import subprocess
-    import sys
-    import time
-    from concurrent.futures import ThreadPoolExecutor
-
-    from depthbench.core.errors import DepthbenchError
-
-    env = dict(os.environ, OMP_NUM_THREADS="1", MKL_NUM_THREADS="1")
-    start = time.perf_counter()
-    print(f"[{label}] {len(jobs)} job(s)", flush=True)
-
-    def one(job):
-        name, argv = job
-        t0 = time.perf_counter()
-        proc = subprocess.run([sys.executable, "-m", "depthbench.cli.main", *argv], env=env,
-                              capture_output=True, text=True)
-        return name, proc, time.perf_counter() - t0
-
-    failures = []
-    with ThreadPoolExecutor(max(1, parallel)) as pool:
-        for k, (name, proc, seconds) in enumerate(pool.map(one, jobs), start=1):
-            status = "ok" if proc.returncode == 0 else f"FAILED (exit {proc.returncode})"
-            last = (proc.stdout.strip().splitlines() or [""])[-1]
-            print(f"  [{k}/{len(jobs)}] {name}: {status} in {seconds:.0f} s  {last[:110]}", flush=True)
-            if proc.returncode != 0:
-                failures.append((name, proc.stderr.strip().splitlines()[-1:] or [""]))
-    if failures:
-        name, err = failures[0]
-        raise DepthbenchError(f"demo step '{name}' failed: {err[0]}")
-    return time.perf_counter() - start
-
-
 def run(args: argparse.Namespace) -> int:
     import time
     from pathlib import Path
+
+    from depthbench.cli.jobs import run_stage
 
     out = Path(args.out)
     start = time.perf_counter()
@@ -235,12 +193,12 @@ def run(args: argparse.Namespace) -> int:
     if missing:
         print(f"no release checkpoint for {', '.join(missing)}: pretraining (this takes long; 'make teacher' "
               "regenerates the committed ones)")
-        timings["pretrain"] = _run_stage("pretrain", _pretrain_missing(missing, out), args.jobs)
+        timings["pretrain"] = run_stage("pretrain", _pretrain_missing(missing, out), args.jobs)
     for label, jobs in zip(("synth", "prepare", "methods"), stages):
         if label == "methods" and args.data_only:
             break
         if jobs:
-            timings[label] = _run_stage(label, jobs, args.jobs)
+            timings[label] = run_stage(label, jobs, args.jobs)
         else:
             print(f"[{label}] already done in {out} (--fresh redoes it)")
     if args.data_only:

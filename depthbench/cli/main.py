@@ -35,6 +35,7 @@ COMMANDS: dict[str, str] = {
     "inspect": "inspect",
     "sparse": "sparse",
     "validate": "validate",
+    "diagnose": "diagnose",
     "demo": "demo",
 }
 
@@ -47,6 +48,7 @@ examples:
   depthbench run selftune --dataset euroc --ablation no-lc --preset cpu
   depthbench eval --data data/euroc/V2_01_easy.h5 --pred preds/ --json
   depthbench report --runs runs --out my-leaderboards
+  depthbench diagnose scale --dataset euroc --set data.root=data
 
 Run 'depthbench COMMAND --help' for a command's options and examples.
 """

@@ -24,13 +24,14 @@ from depthbench.core.errors import InputError
 from depthbench.core.io import partial_name, replace_dir, write_text_atomic
 from depthbench.core.runs import DEFAULT_ABLATION, Run, read_runs
 from depthbench.report import figures
-from depthbench.report.names import TEACHER_DEPTH, slug
+from depthbench.report.names import TEACHER_DEPTH, is_ladder, slug
 from depthbench.report.tables import (
     Entry,
     Table,
     ablation_table,
     comparison_table,
     group_runs,
+    ladder_table,
     render_csv,
     render_latex,
     render_markdown,
@@ -163,7 +164,8 @@ def build_report(runs_dir: str | os.PathLike, out_dir: str | os.PathLike, *, fig
     warnings, provenance = provenance_warnings(runs)
     result = ReportResult(out, runs=sorted(run_ids), incomplete=[p.name for p in incomplete], warnings=warnings,
                           kept=foreign, unscored=unscored)
-    tables = [comparison_table(entries), ablation_table(entries), teacher_table(entries), scale_table(entries)]
+    tables = [comparison_table(entries), ablation_table(entries), teacher_table(entries), scale_table(entries),
+              ladder_table(entries)]
     tmp = partial_name(out)
     if tmp.exists():
         shutil.rmtree(tmp)
@@ -229,7 +231,8 @@ def _figures(entries: list[Entry], folder: Path) -> list[Path]:
     written: list[Path] = []
     for data, group in _by_data(entries).items():
         main = [e for e in group if e.ablation == DEFAULT_ABLATION]
-        selftune = [e for e in group if e.method == "selftune" and e.ablation != TEACHER_DEPTH]
+        selftune = [e for e in group if e.method == "selftune" and e.ablation != TEACHER_DEPTH
+                    and not is_ladder(e.ablation)]
         name = slug(data)
         written += figures.qualitative_grid(main, folder / f"qualitative_{name}", colors=colors,
                                             depth_range=figures.depth_range_m(group))
@@ -239,6 +242,8 @@ def _figures(entries: list[Entry], folder: Path) -> list[Path]:
         # the paper's Fig. 5 shows the proposed method's cloud: SelfTune's where there is one
         for e in [e for e in main if e.method == "selftune"] or main[:1]:
             written += figures.cloud_for_run(e.runs[0], folder / f"cloud_{slug(e.runs[0].run_id)}")
+        if any(is_ladder(e.ablation) for e in group):
+            written += figures.ladder_figure(group, folder / f"ladder_{name}")
     return written
 
 

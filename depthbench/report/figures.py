@@ -22,11 +22,11 @@ from matplotlib.figure import Figure
 from depthbench.core.io import atomic_path
 from depthbench.core.runs import Run
 from depthbench.geometry.pointcloud import MAX_CLOUD_POINTS, fuse_depth_maps, subsample_points, write_ply
-from depthbench.report.tables import Entry
+from depthbench.report.tables import Entry, ladder_rung
 
-__all__ = ["qualitative_grid", "training_curves", "error_vs_depth", "cloud_for_run", "render_point_cloud",
-           "save_figure", "method_colors", "depth_range_m", "entry_name", "DEPTH_CMAP", "ERROR_CMAP",
-           "ERROR_RANGE", "CURVE_PANELS"]
+__all__ = ["qualitative_grid", "training_curves", "error_vs_depth", "ladder_figure", "cloud_for_run",
+           "render_point_cloud", "save_figure", "method_colors", "depth_range_m", "entry_name", "DEPTH_CMAP",
+           "ERROR_CMAP", "ERROR_RANGE", "CURVE_PANELS"]
 
 #: The one colormap of every depth panel; invalid / missing pixels are grey.
 DEPTH_CMAP = "magma_r"
@@ -236,6 +236,53 @@ def error_vs_depth(entries: list[Entry], stem: Path, *, colors: dict | None = No
         axes[2].set_yscale("log")
         axes[0].legend(fontsize=7)
         fig.suptitle(f"{entries[0].data}: error against depth (bins without GT are left out)", fontsize=9)
+        return save_figure(fig, stem)
+
+
+# --------------------------------------------------------------------------------------------
+# the scale-recovery ladder (Table V)
+# --------------------------------------------------------------------------------------------
+def ladder_figure(entries: list[Entry], stem: Path, *, metric: str = "rmse") -> list[Path]:
+    """Rung D: unscaled ``metric`` against the teacher's lsq-inv AbsRel (oracle teachers σ = 0 ...
+    0.2 and the release teacher), with Monodepth2's and rung C's values as reference lines.
+
+    Args:
+        entries: one data setting's entries (rows of Table V and the Monodepth2 row).
+    """
+    points = []
+    refs = []
+    for e in entries:
+        rung = ladder_rung(e)
+        value = e.mean(metric, "none")
+        if value is None:
+            continue
+        quality = (e.runs[0].summary.get("teacher_quality") or {}).get("abs_rel")
+        if rung and rung.startswith("D-") and isinstance(quality, float):
+            points.append((quality, value, rung))
+        elif rung == "C":
+            refs.append(("rung C (frozen release student)", value, "tab:green"))
+        elif e.method == "monodepth2" and rung is None:
+            refs.append(("Monodepth2", value, "tab:red"))
+    if not points:
+        return []
+    points.sort()
+    with _style():
+        fig = _new_figure(5.0, 3.4)
+        ax = fig.subplots()
+        x = np.array([p[0] for p in points])
+        y = np.array([p[1] for p in points])
+        ax.plot(x, y, marker="o", color="tab:blue", linewidth=1.2, label="SelfTune (rung D)")
+        for qx, qy, rung in points:
+            ax.annotate(rung.removeprefix("D-").replace("oracle", "σ="), (qx, qy), textcoords="offset points",
+                        xytext=(4, 4), fontsize=7)
+        for label, value, color in refs:
+            ax.axhline(value, color=color, linestyle="--", linewidth=1.0, label=f"{label}: {value:.3f}")
+        ax.set_xlabel("teacher AbsRel (lsq-inv aligned, test frames)")
+        ax.set_ylabel(f"unscaled {metric.upper() if metric == 'rmse' else metric}" + (" [m]" if metric == "rmse"
+                                                                                       else ""))
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize=7)
+        ax.set_title(f"{entries[0].data}: student quality against teacher quality", fontsize=9)
         return save_figure(fig, stem)
 
 

@@ -20,7 +20,8 @@ __all__ = [
     "ABLATION_LOSSES", "ABLATION_MODEL_LABELS", "TEACHER_DEPTH", "STANDARD_SETTINGS", "CUSTOM_SETTING",
     "ORACLE_MARK", "GT_POSES_MARK", "MARK_NOTES",
     "method_label", "data_label", "data_sort_key", "method_sort_key", "ablation_sort_key", "slug",
-    "provenance_key", "oracle_reasons", "gt_supervision_reasons", "run_trains",
+    "provenance_key", "oracle_reasons", "gt_supervision_reasons", "run_trains", "LADDER_PREFIX",
+    "is_ladder", "LADDER_RUNG_ORDER",
 ]
 
 #: Table I order: the pretrained teacher, the self-supervised baseline, completion, alignment, ours.
@@ -53,6 +54,19 @@ ABLATION_LOSSES: dict[str, dict[str, bool]] = {
     "no-automask": {"photo": True, "d": True, "c": True, "from_scratch": False},
     TEACHER_DEPTH: {"photo": True, "d": True, "c": True, "from_scratch": False},
 }
+#: SelfTune ablations that are rungs of the scale-recovery ladder (``ladder-A`` ...): Table V, not
+#: Table II. (The report reads the rung a run records; it never imports the methods.)
+LADDER_PREFIX = "ladder-"
+#: Table V order of the rungs (a run records its rung in the summary's ``ladder``; ``full`` is
+#: rung D with the release teacher).
+LADDER_RUNG_ORDER = ("A", "B", "C", "D-oracle0", "D-oracle0.05", "D-oracle0.1", "D-oracle0.2", "D-release")
+
+
+def is_ladder(ablation: str) -> bool:
+    """True for a ladder rung's ablation."""
+    return ablation.startswith(LADDER_PREFIX)
+
+
 ABLATION_MODEL_LABELS = {
     "scratch": "SelfTune*",
     "norm-per-image": "SelfTune (per-image norm.)",

@@ -25,6 +25,7 @@ from depthbench.report.names import (
     ABLATION_LOSSES,
     ABLATION_MODEL_LABELS,
     GT_POSES_MARK,
+    LADDER_RUNG_ORDER,
     MARK_NOTES,
     ORACLE_MARK,
     TEACHER_DEPTH,
@@ -32,6 +33,7 @@ from depthbench.report.names import (
     data_label,
     data_sort_key,
     gt_supervision_reasons,
+    is_ladder,
     method_label,
     method_sort_key,
     oracle_reasons,
@@ -39,7 +41,8 @@ from depthbench.report.names import (
 )
 
 __all__ = ["Entry", "MetricColumn", "TextColumn", "Row", "Table", "group_runs", "comparison_table",
-           "ablation_table", "teacher_table", "scale_table", "render_latex", "render_markdown", "render_csv",
+           "ablation_table", "teacher_table", "scale_table", "ladder_table", "ladder_rung",
+           "render_latex", "render_markdown", "render_csv",
            "LATEX_PACKAGES"]
 
 DECIMALS = 3
@@ -345,7 +348,8 @@ def ablation_table(entries: list[Entry]) -> Table:
     """Table II: the SelfTune ablations (loss check marks, from-scratch variant)."""
     cols = _eigen_columns()
     rows = []
-    chosen = [e for e in entries if e.method == "selftune" and e.ablation != TEACHER_DEPTH]
+    chosen = [e for e in entries if e.method == "selftune" and e.ablation != TEACHER_DEPTH
+              and not is_ladder(e.ablation)]
     chosen.sort(key=lambda e: (data_sort_key(e.data), ablation_sort_key(e.ablation)))
     for e in chosen:
         losses = e.losses()
@@ -435,6 +439,84 @@ def scale_table(entries: list[Entry]) -> Table:
         header_groups=[("Unscaled (metric)", [c.key for c in cols[:3]]),
                        ("GT median scaled", [c.key for c in cols[3:]])],
         rows=rows, bold=False,
+    )
+
+
+def ladder_rung(e: Entry) -> str | None:
+    """The ladder rung of an entry: the rung its runs record; ``D-release`` for SelfTune's
+    ``full`` on data that have a ladder; else None."""
+    rung = e.runs[0].summary.get("ladder")
+    if isinstance(rung, str) and rung in LADDER_RUNG_ORDER:
+        return rung
+    if e.method == "selftune" and e.ablation == DEFAULT_ABLATION:
+        return "D-release"
+    return None
+
+
+def _network_text(cfg: dict, role: str, frozen: bool) -> str:
+    net = (cfg.get(role) or {}) if isinstance(cfg, dict) else {}
+    name = str(net.get("network", "?"))
+    ckpt = str(net.get("checkpoint") or "")
+    text = name if name.startswith("oracle") else (f"{name} ({ckpt})" if ckpt else f"{name} (random init)")
+    return f"frozen {text}" if frozen else text
+
+
+def _ladder_texts(e: Entry) -> dict[str, str]:
+    s, cfg = e.runs[0].summary, e.runs[0].config or {}
+    losses = s.get("losses") if isinstance(s.get("losses"), dict) else {}
+    frozen = bool(s.get("student_frozen"))
+    teacher = _network_text(cfg, "teacher", False) if losses.get("d") else "–"
+    pose = s.get("pose_source") or ""
+    scale = (s.get("pose_scale_vs_gt") or {}).get("scale")
+    limit = (s.get("scale_limit") or {}).get("ratio_limit")
+    quality = (s.get("teacher_quality") or {}).get("abs_rel")
+    return {"rung": ladder_rung(e) or "reference", "student": _network_text(cfg, "student", frozen)
+            if e.method == "selftune" else e.display_name, "teacher": teacher,
+            "poses": pose + (" (GT)" if pose == "gt" else ""),
+            "pose_scale": f"{scale:.3f}" if isinstance(scale, float) else "",
+            "limit": f"{limit:.3f}" if isinstance(limit, float) else "",
+            "teacher_abs_rel": f"{quality:.3f}" if isinstance(quality, float) else "",
+            "ratio": _fmt_ratio(e.scale_stats("median"))}
+
+
+def ladder_table(entries: list[Entry]) -> Table:
+    """Table V: the scale-recovery ladder, per data setting that has one (rungs A-D, SelfTune
+    ``full`` as D with the release teacher, Monodepth2 as the reference row)."""
+    cols = []
+    for m, scaling, suffix in (("abs_rel", "none", "@none"), ("rmse", "none", "@none"), ("a1", "none", "@none"),
+                               ("abs_rel", "median", "@median")):
+        tex, md = _header(m)
+        cols.append(MetricColumn(m + suffix, m, scaling, tex, md, metric_info(m).lower_is_better))
+    with_ladder = {e.data for e in entries if is_ladder(e.ablation)}
+    chosen = [e for e in entries if e.data in with_ladder and (ladder_rung(e) is not None or
+                                                               (e.method == "monodepth2"
+                                                                and e.ablation == DEFAULT_ABLATION))]
+    order = {r: i for i, r in enumerate(LADDER_RUNG_ORDER)}
+    chosen.sort(key=lambda e: (data_sort_key(e.data), order.get(ladder_rung(e) or "", len(order))))
+    rows = []
+    for e in chosen:
+        texts = {"data": e.data, **_ladder_texts(e)}
+        stats = e.scale_stats("median") or {}
+        extra = {"rung": texts["rung"], "median_ratio_mean": stats.get("mean"), "median_ratio_std": stats.get("std"),
+                 "median_ratio_std_rel": stats.get("std_rel"), "pose_scale_vs_gt": texts["pose_scale"],
+                 "ratio_limit": texts["limit"], "teacher_abs_rel": texts["teacher_abs_rel"]}
+        rows.append(_metric_row(e, e.data, _tex_all(texts), texts, cols, extra, "student"))
+    text = [("rung", "Rung"), ("student", "Student"), ("teacher", "Teacher"), ("poses", "Poses"),
+            ("pose_scale", "Pose scale"), ("limit", "Limit"), ("teacher_abs_rel", "Teacher AbsRel"),
+            ("ratio", "Median ratio")]
+    return Table(
+        name="table5_ladder",
+        title="Table V: scale-recovery ladder",
+        caption="Where the metric scale is lost. A-C train only the metric head (frozen student); D trains the "
+                "student with an oracle or the release teacher. Pose scale: the pose source's translation "
+                "length / GT's. Limit: median ratio at the photometric loss's optimum over scales of GT depth "
+                "(the best the data and poses allow). Teacher AbsRel: lsq-inv aligned, on the test frames. "
+                "Median ratio: per-frame median(gt)/median(pred), mean ± std, unscaled prediction.",
+        label="tab:ladder",
+        text_columns=[TextColumn("data", "Data", "Data")] + [TextColumn(k, _tex(v), v) for k, v in text],
+        metric_columns=cols,
+        header_groups=[("Unscaled (metric)", [c.key for c in cols[:3]]), ("GT median", [cols[3].key])],
+        rows=rows, bold=False, mark_column="student",
     )
 
 

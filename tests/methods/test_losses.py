@@ -163,16 +163,20 @@ def test_box_mean_equals_avg_pool():
 
 
 def test_photometric_loss_is_low_for_the_true_depth_and_pose_and_grows_with_a_wrong_scale():
+    # three frames 0.3 s apart (about 12 cm of baseline; the MAV flies metres from the walls) of
+    # the EuRoC-like world at 128 x 192, without sensor noise (which adds the same error at any
+    # depth scale)
+    from dataclasses import replace
+
     from depthbench.methods.selfsup import photometric_terms, relative_poses
     from depthbench.synthetic.rigs import rig_for
     from depthbench.synthetic.sequence import SyntheticSequence, sequence_specs
 
-    # three frames 0.15 s apart (about 5 cm of baseline) of the EuRoC-like world at 128 x 192,
-    # without sensor noise (which adds the same error at any depth scale)
-    seq = SyntheticSequence(next(s for s in sequence_specs("euroc", "tiny") if s.name == "V1_01_easy"))
+    spec = next(s for s in sequence_specs("euroc", "tiny") if s.name == "V1_01_easy")
+    seq = SyntheticSequence(replace(spec, duration_s=19 / spec.camera_rate_hz))
     rig = rig_for("euroc")
     K = rig.K_at(192, 128)
-    renders = [seq.render(i, K, 192, 128, rig.T_body_cam, noise=False) for i in (1, 4, 7)]
+    renders = [seq.render(i, K, 192, 128, rig.T_body_cam, noise=False) for i in (2, 8, 14)]
     images = torch.stack([torch.from_numpy(r.image).permute(2, 0, 1).float() / 255 for r in renders])[None]
     T_world_cam = torch.from_numpy(np.stack([r.T_world_cam for r in renders])).float()[None]
     depth = torch.from_numpy(renders[1].depth_m)[None, None]
