@@ -227,7 +227,8 @@ EXPECTED_PARAMS = {"midas_small": MIDAS_SMALL_PARAMS, "teacher_large": 11_546_20
 
 def test_registry_names_and_parameter_counts():
     # midas_large and leres are counted in test_official_networks.py; hf:<dir> models bring their own
-    assert NETWORKS.names() == ["midas_small", "midas_large", "leres", "teacher_large", "tiny", "resnet18_md2", "hf"]
+    assert NETWORKS.names() == ["midas_small", "midas_large", "leres", "teacher_large", "tiny", "resnet18_md2",
+                                "oracle", "hf"]
     for name, count in EXPECTED_PARAMS.items():
         net = build_network(name)
         assert net.network_name == name

@@ -13,7 +13,7 @@ from depthbench.cli.main import main
 from depthbench.core.errors import ConfigError
 from depthbench.methods.base import build_config, presets
 from depthbench.methods.registry import METHODS
-from depthbench.methods.selfsup import RELEASE_DIR, load_network, resolve_checkpoint
+from depthbench.methods.selfsup import RELEASE_DIR, load_network, needs_gt_depth, resolve_checkpoint
 from depthbench.methods.selftune import NetConfig
 
 
@@ -54,8 +54,10 @@ def test_every_method_preset_and_ablation_resolves_and_builds_its_networks(offic
                 loaded[cache_key] = load_network(network, spec, args, key=f"{key}.checkpoint", space=space).eval()
                 net = loaded[cache_key]
                 official = spec.startswith("official:")
+                image = official_env.image if official else torch.rand(1, 3, 64, 96)
+                extra = {"gt_depth_m": torch.rand(1, 1, 64, 96) + 0.5} if needs_gt_depth(net) else {}
                 with torch.no_grad():  # official files: the image their outputs were recorded on
-                    out = net.forward_multiscale(official_env.image if official else torch.rand(1, 3, 64, 96))[0]
+                    out = net.forward_multiscale(image, **extra)[0]
                 assert out.shape[:2] == (1, 1) and torch.isfinite(out).all() and float(out.min()) >= 0, cache_key
                 if official:
                     assert torch.equal(out, official_env.outputs[spec.split(":", 1)[1]])
@@ -64,7 +66,10 @@ def test_every_method_preset_and_ablation_resolves_and_builds_its_networks(offic
 
             assert sum(p.numel() for p in CompletionNet().parameters()) > 0
     assert {m for m, _, _ in resolved} == set(METHODS.names())
-    assert len(resolved) >= 3 * (9 + 3 + 1 + 1 + 2) + 4  # selftune, monodepth2, completion, GA, median; pretrain
+    # selftune (with the ladder's 7 rungs), monodepth2, completion, GA, median; pretrain
+    assert len(resolved) >= 3 * (9 + 7 + 3 + 1 + 1 + 2) + 4
+    assert resolved[("selftune", "cpu", "ladder-A")]["student"] == ("oracle:sigma=0", None, "inverse")
+    assert resolved[("selftune", "cpu", "ladder-D-oracle0.2")]["teacher"] == ("oracle:sigma=0.2", None, "inverse")
 
     paper = resolved[("selftune", "paper", "full")]
     assert paper["student"] == ("midas_small", "midas_v21_small_256.pt", "inverse")
