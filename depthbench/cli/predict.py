@@ -149,6 +149,13 @@ def run(args: argparse.Namespace) -> int:
     write_manifest(out, complete=True, **fields)
     note = "" if primary == "none" else f" (relative depth: score it with 'eval --scaling {primary}')"
     print(f"{len(frames)} depth maps -> {out}{note}")
+    if hasattr(cfg, "min_depth_m") and hasattr(cfg, "max_depth_m") and primary == "none":
+        from depthbench.methods.evaluation import bounds_warning, count_at_bounds, range_report
+
+        report = range_report(count_at_bounds(pred, cfg.min_depth_m, cfg.max_depth_m), cfg.min_depth_m,
+                              cfg.max_depth_m)
+        if bounds_warning(report):
+            print(bounds_warning(report))
     if args.cloud:
         from depthbench.geometry.pointcloud import fuse_depth_maps, write_ply
 

@@ -190,6 +190,8 @@ class Model:
     predict: object
     metric: bool
     description: dict = field(default_factory=dict)
+    #: (min_depth_m, max_depth_m) of a metric model's range, for the bounds report
+    depth_range: tuple[float, float] | None = None
 
 
 def read_run_summary(run_dir: Path) -> dict:
@@ -241,7 +243,8 @@ def _load_run(run_dir: Path, size: tuple[int, int] | None) -> Model:
         depth = predictor(x, Kt, {}).float()[:, None]
         return _back(depth, rgb.shape[:2])
 
-    return Model(predict, True, {"run": str(run_dir), "method": method, "units": "metres (z-depth)"})
+    depth_range = (cfg.min_depth_m, cfg.max_depth_m) if hasattr(cfg, "min_depth_m") else None
+    return Model(predict, True, {"run": str(run_dir), "method": method, "units": "metres (z-depth)"}, depth_range)
 
 
 def _load_network(name: str, checkpoint: str, size: tuple[int, int] | None) -> Model:
@@ -338,6 +341,7 @@ def run_images(args) -> int:
     from tqdm import tqdm
 
     from depthbench.datasets.adapter import parse_size
+    from depthbench.methods.evaluation import bounds_warning, count_at_bounds, range_report
 
     if bool(args.run) == bool(args.network):
         raise InputError(None, "--images needs a model: --run RUN (metric) or --network NAME --checkpoint FILE "
@@ -356,6 +360,7 @@ def run_images(args) -> int:
     out = make_dirs(args.out)
     tag = "" if model.metric else ".relative"
     written, skipped, used = [], [], set()
+    counts = np.zeros(3, np.int64)
     bar = tqdm(total=_video_length(inputs, args.stride), desc="predict", unit="image",
                disable=getattr(args, "no_progress", False), leave=False)
     try:
@@ -375,6 +380,8 @@ def run_images(args) -> int:
             files = []
             if model.metric:
                 depth = np.where(np.isfinite(pred) & (pred > 0), pred, 0).astype(np.float32)
+                if model.depth_range is not None:
+                    counts += count_at_bounds(depth, *model.depth_range)
                 _write_npy(out / f"{name}.depth_m.npy", depth)
                 mm = np.clip(np.round(depth * 1000.0), 0, MM_MAX).astype(np.uint16)
                 _write_png(out / f"{name}.depth_mm.png", mm)
@@ -406,6 +413,8 @@ def run_images(args) -> int:
         tmp.write_text(json.dumps(manifest, indent=2) + "\n")
     kind = "metric depth maps" if model.metric else "relative inverse depth maps (unknown scale and shift)"
     print(f"{len(written)} {kind} -> {out}" + (f"; {len(skipped)} input(s) skipped" if skipped else ""))
+    if model.depth_range is not None and bounds_warning(range_report(counts, *model.depth_range)):
+        print(bounds_warning(range_report(counts, *model.depth_range)))
     if not written:
         raise InputError(args.images, f"no image could be read ({len(skipped)} skipped)")
     return 0

@@ -28,7 +28,12 @@ __all__ = ["Monodepth2", "Monodepth2Config"]
 
 @dataclass(frozen=True)
 class Monodepth2Config:
-    """monodepth2's defaults, indoor depth range."""
+    """monodepth2's defaults, indoor depth range.
+
+    ``every_pixel``: L_photo is the mean over every pixel of min(reprojection, identity) errors,
+    as monodepth2 computes it (a pixel no warp explains costs its identity error); false averages
+    only the explained pixels (the ``masked-mean`` ablation).
+    """
 
     data: DataConfig = field(default_factory=lambda: DataConfig(size=(128, 192)))
     network: str = "resnet18_md2"
@@ -37,6 +42,7 @@ class Monodepth2Config:
     max_depth_m: float = 10.0
     w_sm: float = 1e-3
     automask: bool = True
+    every_pixel: bool = True
     alpha: float = 0.85
     loop: LoopConfig = field(default_factory=lambda: LoopConfig(epochs=20, batch_size=12, lr=1e-4,
                                                                 lr_step_epochs=15, lr_gamma=0.1))
@@ -62,7 +68,7 @@ class _Monodepth2Task(NetworkTask):
             up = F.interpolate(disp, size=(H, W), mode="bilinear", align_corners=False)
             _, depth = disp_to_depth(up, cfg.min_depth_m, cfg.max_depth_m)
             photo.append(photometric_terms(images, self.ref, depth, T_src_tgt, batch["K"], automask=cfg.automask,
-                                           alpha=cfg.alpha, grey=is_grey(batch)).loss)
+                                           alpha=cfg.alpha, grey=is_grey(batch), every_pixel=cfg.every_pixel).loss)
             smooth.append(edge_aware_smoothness(disp, resize_images(target, tuple(disp.shape[-2:]))) / 2**s)
         out = {"photo": torch.stack(photo).mean(), "smooth": torch.stack(smooth).mean()}
         out["loss"] = out["photo"] + cfg.w_sm * out["smooth"]
@@ -75,7 +81,8 @@ class Monodepth2(Method):
     name = "monodepth2"
     config_class = Monodepth2Config
     trains = True
-    ablations = {"full": [], "no-automask": ["automask=false"], "gt-poses": ["data.pose_source=gt"]}
+    ablations = {"full": [], "no-automask": ["automask=false"], "gt-poses": ["data.pose_source=gt"],
+                 "masked-mean": ["every_pixel=false"]}
 
     @staticmethod
     def predictor(net, cfg: Monodepth2Config):

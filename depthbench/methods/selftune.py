@@ -154,8 +154,9 @@ class LossConfig:
 class SelfTuneConfig:
     """Everything a SelfTune run does (see the module docstring).
 
-    ``measure_scale_limit``: also measure the test data's photometric scale limit (the scale of
-    GT depth that the photometric loss prefers; :func:`~depthbench.methods.ladder.photometric_scale_limit`).
+    ``measure_scale_limit``: also measure the photometric scale limit of the test and of the
+    training data (the scale of GT depth that the photometric loss prefers;
+    :func:`~depthbench.methods.ladder.photometric_scale_limit`).
     """
 
     ablation: str = "full"
@@ -388,9 +389,10 @@ class SelfTune(Method):
         if pose_scale is not None:
             fixed["pose_scale_vs_gt"] = pose_scale
         if cfg.measure_scale_limit:
-            fixed["scale_limit"] = ladder.photometric_scale_limit(
-                data.test, cfg.data.resize, data.pose_source, frame_step=cfg.data.frame_step, alpha=cfg.loss.alpha,
-                every_pixel=cfg.loss.every_pixel)
+            for key, paths in (("scale_limit", data.test), ("scale_limit_train", data.train)):
+                fixed[key] = ladder.photometric_scale_limit(
+                    paths, cfg.data.resize, data.pose_source, frame_step=cfg.data.frame_step, alpha=cfg.loss.alpha,
+                    every_pixel=cfg.loss.every_pixel)
 
         def extra():
             oracles = {role: net_cfg.network for role, net_cfg, used in

@@ -469,12 +469,14 @@ def _ladder_texts(e: Entry) -> dict[str, str]:
     pose = s.get("pose_source") or ""
     scale = (s.get("pose_scale_vs_gt") or {}).get("scale")
     limit = (s.get("scale_limit") or {}).get("ratio_limit")
+    limit_train = (s.get("scale_limit_train") or {}).get("ratio_limit")
     quality = (s.get("teacher_quality") or {}).get("abs_rel")
     return {"rung": ladder_rung(e) or "reference", "student": _network_text(cfg, "student", frozen)
             if e.method == "selftune" else e.display_name, "teacher": teacher,
             "poses": pose + (" (GT)" if pose == "gt" else ""),
             "pose_scale": f"{scale:.3f}" if isinstance(scale, float) else "",
             "limit": f"{limit:.3f}" if isinstance(limit, float) else "",
+            "limit_train": f"{limit_train:.3f}" if isinstance(limit_train, float) else "",
             "teacher_abs_rel": f"{quality:.3f}" if isinstance(quality, float) else "",
             "ratio": _fmt_ratio(e.scale_stats("median"))}
 
@@ -499,10 +501,12 @@ def ladder_table(entries: list[Entry]) -> Table:
         stats = e.scale_stats("median") or {}
         extra = {"rung": texts["rung"], "median_ratio_mean": stats.get("mean"), "median_ratio_std": stats.get("std"),
                  "median_ratio_std_rel": stats.get("std_rel"), "pose_scale_vs_gt": texts["pose_scale"],
-                 "ratio_limit": texts["limit"], "teacher_abs_rel": texts["teacher_abs_rel"]}
+                 "ratio_limit": texts["limit"], "ratio_limit_train": texts["limit_train"],
+                 "teacher_abs_rel": texts["teacher_abs_rel"]}
         rows.append(_metric_row(e, e.data, _tex_all(texts), texts, cols, extra, "student"))
     text = [("rung", "Rung"), ("student", "Student"), ("teacher", "Teacher"), ("poses", "Poses"),
-            ("pose_scale", "Pose scale"), ("limit", "Limit"), ("teacher_abs_rel", "Teacher AbsRel"),
+            ("pose_scale", "Pose scale"), ("limit", "Limit"), ("limit_train", "Limit (train)"),
+            ("teacher_abs_rel", "Teacher AbsRel"),
             ("ratio", "Median ratio")]
     return Table(
         name="table5_ladder",
@@ -510,7 +514,8 @@ def ladder_table(entries: list[Entry]) -> Table:
         caption="Where the metric scale is lost. A-C train only the metric head (frozen student); D trains the "
                 "student with an oracle or the release teacher. Pose scale: the pose source's translation "
                 "length / GT's. Limit: median ratio at the photometric loss's optimum over scales of GT depth "
-                "(the best the data and poses allow). Teacher AbsRel: lsq-inv aligned, on the test frames. "
+                "on the test (train) sequences: the best the data and poses allow. Teacher AbsRel: lsq-inv aligned, "
+                "on the test frames. "
                 "Median ratio: per-frame median(gt)/median(pred), mean ± std, unscaled prediction.",
         label="tab:ladder",
         text_columns=[TextColumn("data", "Data", "Data")] + [TextColumn(k, _tex(v), v) for k, v in text],

@@ -59,3 +59,20 @@ def test_every_pixel_mean_charges_unexplained_pixels_their_identity_error():
     expected = float(identity[..., 4:].sum()) / 36
     assert expected > 0 and math.isclose(float(every), expected, rel_tol=1e-6)
     assert float(identity.min()) > AUTOMASK_TIE_BREAK
+
+
+def test_bounds_report_counts_pixels_at_the_range_ends_and_warns_above_five_percent():
+    import numpy as np
+
+    from depthbench.methods.evaluation import bounds_warning, count_at_bounds, range_report
+
+    depth = np.full((10, 10), 2.0, np.float32)
+    depth[0, :3] = 0.1  # 3 % at the near bound
+    depth[1, :4] = 10.0  # 4 % at the far bound
+    depth[2, 0] = 0.0  # not predicted: not counted
+    counts = count_at_bounds(depth, 0.1, 10.0)
+    assert counts.tolist() == [99, 3, 4]
+    report = range_report(counts, 0.1, 10.0)
+    assert math.isclose(report["at_bounds_fraction"], 7 / 99) and report["warning"] is True
+    assert "7.1 % of predicted pixels" in bounds_warning(report)
+    assert bounds_warning(range_report(np.array([100, 2, 2]), 0.1, 10.0)) is None

@@ -88,6 +88,12 @@ def test_predict_writes_npy_that_eval_reads_back(synthetic_root, tiny_checkpoint
     files = sorted(out.glob("*.npy"))
     assert [f.name for f in files] == [f"{i:06d}.npy" for i in range(seq.num_frames)]
     assert np.load(files[0]).shape == (seq.height, seq.width)
+    # predictions never leave [min_depth_m, max_depth_m] (the head clamps at inference)
+    depth = np.stack([np.load(f) for f in files])
+    assert depth.min() >= cfg.min_depth_m * (1 - 1e-6) and depth.max() <= cfg.max_depth_m * (1 + 1e-6)
+    summary = json.loads((run_dir / "summary.json").read_text())
+    assert summary["prediction_range"]["pixels"] == seq.num_frames * seq.height * seq.width
+    assert summary["normalisation"]["head"] == "inverse-affine" and summary["head_search"]["evaluations"] > 40
     assert (tmp_path / "cloud.ply").read_bytes().startswith(b"ply\n")
     capsys.readouterr()
     assert main(["eval", "--data", str(data), "--pred", str(out), "--json"]) == 0
