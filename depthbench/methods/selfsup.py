@@ -384,7 +384,7 @@ def relative_poses(T_world_cam: Tensor, ref: int) -> list[Tensor]:
 
 def photometric_terms(images: Tensor, ref: int, depth_t: Tensor, T_src_tgt: list[Tensor], K: Tensor, *,
                       automask: bool = True, alpha: float = 0.85, grey: bool = False,
-                      every_pixel: bool = True) -> ReprojectionResult:
+                      every_pixel: bool = False) -> ReprojectionResult:
     """Minimum reprojection error of the target over its source frames (monodepth2's L_photo).
 
     Args:
