@@ -385,9 +385,10 @@ class SelfTune(Method):
         if teacher is not None:
             fixed["teacher_quality"] = ladder.relative_quality(teacher, data.test, cfg.data.resize, cfg.teacher.size,
                                                                 space=cfg.teacher.space, device=device)
-        pose_scale = ladder.pose_scale_vs_gt(data.test, data.pose_source)
-        if pose_scale is not None:
-            fixed["pose_scale_vs_gt"] = pose_scale
+        for key, paths in (("pose_scale_vs_gt", data.test), ("pose_scale_vs_gt_train", data.train)):
+            pose_scale = ladder.pose_scale_vs_gt(paths, data.pose_source)
+            if pose_scale is not None:
+                fixed[key] = pose_scale
         if cfg.measure_scale_limit:
             for key, paths in (("scale_limit", data.test), ("scale_limit_train", data.train)):
                 fixed[key] = ladder.photometric_scale_limit(

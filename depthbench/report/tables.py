@@ -468,6 +468,7 @@ def _ladder_texts(e: Entry) -> dict[str, str]:
     teacher = _network_text(cfg, "teacher", False) if losses.get("d") else "–"
     pose = s.get("pose_source") or ""
     scale = (s.get("pose_scale_vs_gt") or {}).get("scale")
+    scale_train = (s.get("pose_scale_vs_gt_train") or {}).get("scale")
     limit = (s.get("scale_limit") or {}).get("ratio_limit")
     limit_train = (s.get("scale_limit_train") or {}).get("ratio_limit")
     quality = (s.get("teacher_quality") or {}).get("abs_rel")
@@ -475,6 +476,7 @@ def _ladder_texts(e: Entry) -> dict[str, str]:
             if e.method == "selftune" else e.display_name, "teacher": teacher,
             "poses": pose + (" (GT)" if pose == "gt" else ""),
             "pose_scale": f"{scale:.3f}" if isinstance(scale, float) else "",
+            "pose_scale_train": f"{scale_train:.3f}" if isinstance(scale_train, float) else "",
             "limit": f"{limit:.3f}" if isinstance(limit, float) else "",
             "limit_train": f"{limit_train:.3f}" if isinstance(limit_train, float) else "",
             "teacher_abs_rel": f"{quality:.3f}" if isinstance(quality, float) else "",
@@ -501,11 +503,13 @@ def ladder_table(entries: list[Entry]) -> Table:
         stats = e.scale_stats("median") or {}
         extra = {"rung": texts["rung"], "median_ratio_mean": stats.get("mean"), "median_ratio_std": stats.get("std"),
                  "median_ratio_std_rel": stats.get("std_rel"), "pose_scale_vs_gt": texts["pose_scale"],
+                 "pose_scale_vs_gt_train": texts["pose_scale_train"],
                  "ratio_limit": texts["limit"], "ratio_limit_train": texts["limit_train"],
                  "teacher_abs_rel": texts["teacher_abs_rel"]}
         rows.append(_metric_row(e, e.data, _tex_all(texts), texts, cols, extra, "student"))
     text = [("rung", "Rung"), ("student", "Student"), ("teacher", "Teacher"), ("poses", "Poses"),
-            ("pose_scale", "Pose scale"), ("limit", "Limit"), ("limit_train", "Limit (train)"),
+            ("pose_scale", "Pose scale"), ("pose_scale_train", "Pose scale (train)"), ("limit", "Limit"),
+            ("limit_train", "Limit (train)"),
             ("teacher_abs_rel", "Teacher AbsRel"),
             ("ratio", "Median ratio")]
     return Table(
@@ -513,7 +517,8 @@ def ladder_table(entries: list[Entry]) -> Table:
         title="Table V: scale-recovery ladder",
         caption="Where the metric scale is lost. A-C train only the metric head (frozen student); D trains the "
                 "student with an oracle or the release teacher. Pose scale: the pose source's translation "
-                "length / GT's. Limit: median ratio at the photometric loss's optimum over scales of GT depth "
+                "length / GT's on the test (train) sequences; the head learns on the training ones. Limit: "
+                "median ratio at the photometric loss's optimum over scales of GT depth "
                 "on the test (train) sequences: the best the data and poses allow. Teacher AbsRel: lsq-inv aligned, "
                 "on the test frames. "
                 "Median ratio: per-frame median(gt)/median(pred), mean ± std, unscaled prediction.",

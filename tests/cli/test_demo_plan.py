@@ -40,3 +40,24 @@ def test_prepared_needs_the_sparse_source(small_sequence, tmp_path):
     assert demo._prepared(small_sequence, "vio-sim") is True
     assert demo._prepared(small_sequence, "vins") is False
     assert demo._prepared(tmp_path / "missing.h5", "vins") is False
+
+
+def test_the_demo_runs_the_ladder_on_every_dataset_and_diagnose_names_bad_rungs(tmp_path):
+    import pytest
+
+    from depthbench.cli.jobs import ladder_jobs
+    from depthbench.core.errors import ConfigError
+    from depthbench.methods.ladder import RUNGS
+
+    jobs = dict(_plan(tmp_path)[2])
+    for name in ("euroc", "openloris", "scannet"):
+        for rung, (ablation, _, _) in RUNGS.items():
+            argv = jobs[f"ladder {rung} {name}"]
+            assert argv[:4] == ["run", "selftune", "--ablation", ablation] and "cpu" in argv
+    assert jobs["ladder A scannet"].count("data.pose_source=gt") == 1  # ScanNet has no VIO
+    quick = dict(demo._jobs(argparse.Namespace(frames=None, quick=True, fresh=False), tmp_path)[2])
+    assert not any(label.startswith("ladder") for label in quick)
+    refs = [label for label, _ in ladder_jobs("euroc", ["--dataset", "euroc"], [], rungs=["A"])]
+    assert refs == ["ladder A euroc", "selftune full euroc", "monodepth2 euroc"]
+    with pytest.raises(ConfigError, match="unknown ladder rung"):
+        ladder_jobs("euroc", [], [], rungs=["E"])

@@ -82,3 +82,14 @@ def test_save_round_trip(tmp_path):
     data = yaml.safe_load((tmp_path / "config.yaml").read_text())
     assert data["size"] == [1, 2] and data["loss"]["mode"] == "l1"
     assert from_dict(Cfg, data) == cfg and to_dict(cfg) == data
+
+
+def test_an_empty_mapping_override_clears_the_mapping():
+    from depthbench.core.config import merge, parse_overrides
+
+    base = {"student": {"network": "tiny", "args": {"output_activation": "softplus", "width": 8}}}
+    cleared = merge(base, parse_overrides(["student.args={}", "student.network=oracle"]))
+    assert cleared == {"student": {"network": "oracle", "args": {}}}
+    merged = merge(base, parse_overrides(["student.args.width=16"]))
+    assert merged["student"]["args"] == {"output_activation": "softplus", "width": 16}
+    assert merge(base, {"student": {}}, clear_empty=False) == base
