@@ -444,8 +444,13 @@ class SelfTune(Method):
                                       "evaluation")
         student = load_network(cfg.student.network, cfg.student.checkpoint, cfg.student.args,
                                key="student.checkpoint")  # the same architecture; the run's weights follow
+        from depthbench.core.config import read_yaml
+
+        saved_norm = read_yaml(Path(run_dir) / "config.yaml").get("norm") or {}
+        # runs written before the head had a choice used the paper's sigma head
+        parametrisation = cfg.norm.head if "head" in saved_norm else "sigma"
         head = MetricHead(cfg.min_depth_m, cfg.max_depth_m, per_image=cfg.norm.mode == "per-image",
-                          parametrisation=cfg.norm.head)
+                          parametrisation=parametrisation)
         load_modules(run_dir, {"student": student, "head": head})
         dev = resolve_device(device)
         return cls.predictor(student.to(dev).eval(), head.to(dev).eval(), cfg), cfg

@@ -90,7 +90,7 @@ def test_asl_gt_depth_from_the_point_cloud_matches_the_true_depth(asl_h5, truth)
         r = truth.render_pose(seq.poses("gt")[i], seq.K, seq.width, seq.height, int(seq.t_ns[i]), noise=False)
         v = (d > 0) & (r.depth_m > 0)
         rel = np.abs(d[v] - r.depth_m[v]) / r.depth_m[v]
-        # a 20k-point cloud (tiny preset): the square splats cover the image; their blockiness on
+        # a 40k-point cloud (tiny preset): the square splats cover the image; their blockiness on
         # slanted surfaces and spill at depth edges cost a few per cent
         assert v.mean() > 0.9 and np.median(rel) < 0.04 and (rel < 0.05).mean() > 0.7 and (rel < 0.15).mean() > 0.9
 
