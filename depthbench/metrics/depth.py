@@ -333,50 +333,58 @@ def depth_metrics(pred: torch.Tensor, gt: torch.Tensor, protocol: EvalProtocol, 
     # On a GPU one chunk is the whole batch (fewer kernel launches); on a CPU, chunks fit in cache.
     step = max(1, rows if g.device.type != "cpu" else CHUNK_PIXELS // max(1, B * width))
     dims = (1, 2)
+    # Six chunk-sized work buffers, allocated once and reused by every chunk through out= and
+    # in-place ops: a fresh allocation per temporary costs more than the arithmetic (page faults).
+    cap = B * min(step, rows) * width
+    bufs = [torch.empty(cap, dtype=dtype, device=g.device) for _ in range(6)]
     for r in range(0, rows, step):
-        gc = g[:, r : r + step].to(dtype)
-        pc = p[:, r : r + step].to(dtype)
-        if s_col is not None:
-            pc = pc * s_col
-        raw = pc
+        n_rows = min(step, rows - r)
+        shape = (B, n_rows, width)
+        bp, bg, bm, bo, ba, bb = (b[: B * n_rows * width].view(shape) for b in bufs)
+        gsrc = g[:, r : r + n_rows].to(dtype)
+        psrc = p[:, r : r + n_rows].to(dtype)
+        raw = psrc if s_col is None else torch.mul(psrc, s_col, out=ba)
         if protocol.clip_pred:
             # a degenerate prediction (NaN, e.g. 0 x inf from a zero median ratio) counts as the
             # farthest allowed depth: scored as badly wrong, never as missing
-            pc = torch.nan_to_num(pc.clamp(lo, hi), nan=hi)
+            torch.clamp(raw, lo, hi, out=bp).nan_to_num_(nan=hi)
+        else:
+            bp.copy_(raw)
         # Masks as 0/1 floats (comparisons written into float tensors are several times faster
-        # than bool tensors on CPU). GT NaN/inf are zeroed first so that they mask cleanly.
-        gc = torch.nan_to_num(gc, nan=0.0, posinf=0.0, neginf=0.0)
-        m = torch.gt(gc, gmin, out=torch.empty_like(gc))
-        m.mul_(torch.lt(gc, gmax, out=torch.empty_like(gc)))
-        nv = m.sum(dims)
+        # than bool tensors on CPU); NaN/inf GT compare False.
+        torch.gt(gsrc, gmin, out=bm).mul_(torch.lt(gsrc, gmax, out=bo))
+        nv = bm.sum(dims)
         n_valid += nv.to(torch.int64)
         if protocol.clip_pred:  # clamped values differ from the raw ones (NaN != NaN counts too)
-            n_clipped += torch.ne(pc, raw, out=torch.empty_like(gc)).mul_(m).sum(dims).to(torch.int64)
-        n_invalid = (gc.shape[1] * gc.shape[2] - nv).double()
+            n_clipped += torch.ne(bp, raw, out=bo).mul_(bm).sum(dims).to(torch.int64)
+        n_invalid = (n_rows * width - nv).double()
         # Invalid pixels become gt = pred = 1 (x*1 + 0 and x*0 + 1 are exact): every error term
         # is exactly 0 there, and the one count each adds below (ratio 1 < threshold) is subtracted.
-        om = 1.0 - m
-        gc = torch.addcmul(om, gc, m)
-        pc = torch.where(m > 0, pc, om)  # not addcmul: NaN x 0 would leak NaN into invalid pixels
-        d = gc - pc
-        ad = d.abs()
-        rg = gc.reciprocal()
+        om = torch.mul(bm, -1.0, out=bo).add_(1.0)
+        # GT NaN/inf are zeroed first so that x*0 stays 0 in invalid pixels
+        torch.nan_to_num(gsrc, nan=0.0, posinf=0.0, neginf=0.0, out=bg).mul_(bm).add_(om)
+        if protocol.clip_pred:  # the clipped prediction is finite: x*0 + 1 is exact
+            bp.mul_(bm).add_(om)
+        else:  # NaN x 0 would leak NaN into invalid pixels
+            torch.where(bm > 0, bp, om, out=bp)
+        d = torch.sub(bg, bp, out=ba)
+        ad = torch.abs(d, out=bb)
+        rg = torch.reciprocal(bg, out=bm)
         acc["ad"] += ad.sum(dims)
         acc["abs_rel"] += ad.mul_(rg).sum(dims)
         dd = d.mul_(d)
         acc["sq"] += dd.sum(dims)
-        acc["sq_rel"] += dd.mul_(rg).sum(dims)
-        r1 = gc / pc
-        th = torch.maximum(r1, pc / gc, out=m)
-        buf = om
+        acc["sq_rel"] += torch.mul(dd, rg, out=bb).sum(dims)
+        r1 = torch.div(bg, bp, out=ba)
+        th = torch.maximum(r1, torch.div(bp, bg, out=bb), out=bb)
         for key, t in (("c1", t1), ("c2", t2), ("c3", t3)):
-            acc[key] += torch.lt(th, t, out=buf).sum(dims).double() - n_invalid
+            acc[key] += torch.lt(th, t, out=bo).sum(dims).double() - n_invalid
         lr = r1.log_()
         acc["l"] += lr.sum(dims)
-        acc["l2"] += torch.mul(lr, lr, out=buf).sum(dims)
+        acc["l2"] += torch.mul(lr, lr, out=bo).sum(dims)
         acc["labs"] += lr.abs_().sum(dims)
-        di = rg.sub_(pc.reciprocal_())
-        acc["isq"] += torch.mul(di, di, out=buf).sum(dims)
+        di = rg.sub_(bp.reciprocal_())
+        acc["isq"] += torch.mul(di, di, out=bo).sum(dims)
         acc["iad"] += di.abs_().sum(dims)
     n = n_valid.double()
     out: dict[str, torch.Tensor] = {}
