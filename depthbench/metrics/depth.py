@@ -295,7 +295,9 @@ def align_prediction(pred: torch.Tensor, gt: torch.Tensor, protocol: EvalProtoco
 # --------------------------------------------------------------------------------------------
 # the metrics
 # --------------------------------------------------------------------------------------------
-_SUMS = ("abs_rel", "sq_rel", "sq", "ad", "l", "l2", "labs", "iad", "isq", "c1", "c2", "c3")
+#: The per-chunk sums of :func:`depth_metrics`, in the order of its sum table (counts last).
+_SUMS = ("abs_rel", "sq_rel", "sq", "ad", "l", "l2", "labs", "iad", "isq", "c1", "c2", "c3", "valid", "clipped")
+_SUM_INDEX = {k: i for i, k in enumerate(_SUMS)}
 
 
 @torch.no_grad()
@@ -326,9 +328,6 @@ def depth_metrics(pred: torch.Tensor, gt: torch.Tensor, protocol: EvalProtocol, 
     lo, hi = protocol.pred_range_m
     gmin, gmax = protocol.min_depth_m, protocol.max_depth_m
     s_col = None if frame_scale is None else frame_scale.to(dtype)[:, None, None]
-    acc = {k: torch.zeros(B, dtype=torch.float64, device=g.device) for k in _SUMS}
-    n_valid = torch.zeros(B, dtype=torch.int64, device=g.device)
-    n_clipped = torch.zeros(B, dtype=torch.int64, device=g.device)
     t1, t2, t3 = DELTA_THRESHOLDS
     # On a GPU one chunk is the whole batch (fewer kernel launches); on a CPU, chunks fit in cache.
     step = max(1, rows if g.device.type != "cpu" else CHUNK_PIXELS // max(1, B * width))
@@ -337,7 +336,16 @@ def depth_metrics(pred: torch.Tensor, gt: torch.Tensor, protocol: EvalProtocol, 
     # in-place ops: a fresh allocation per temporary costs more than the arithmetic (page faults).
     cap = B * min(step, rows) * width
     bufs = [torch.empty(cap, dtype=dtype, device=g.device) for _ in range(6)]
-    for r in range(0, rows, step):
+    # Each chunk's per-frame sums are written into one table (no small tensor per sum) and folded
+    # into float64 chunk by chunk afterwards, in the same order as a running sum would be.
+    starts = range(0, rows, step)
+    table = torch.zeros((len(starts), len(_SUMS), B), dtype=dtype, device=g.device)
+    for ci, r in enumerate(starts):
+        row = table[ci]
+
+        def put(key: str, x: torch.Tensor, row=row) -> None:
+            torch.sum(x, dims, out=row[_SUM_INDEX[key]])
+
         n_rows = min(step, rows - r)
         shape = (B, n_rows, width)
         bp, bg, bm, bo, ba, bb = (b[: B * n_rows * width].view(shape) for b in bufs)
@@ -353,11 +361,9 @@ def depth_metrics(pred: torch.Tensor, gt: torch.Tensor, protocol: EvalProtocol, 
         # Masks as 0/1 floats (comparisons written into float tensors are several times faster
         # than bool tensors on CPU); NaN/inf GT compare False.
         torch.gt(gsrc, gmin, out=bm).mul_(torch.lt(gsrc, gmax, out=bo))
-        nv = bm.sum(dims)
-        n_valid += nv.to(torch.int64)
+        put("valid", bm)
         if protocol.clip_pred:  # clamped values differ from the raw ones (NaN != NaN counts too)
-            n_clipped += torch.ne(bp, raw, out=bo).mul_(bm).sum(dims).to(torch.int64)
-        n_invalid = (n_rows * width - nv).double()
+            put("clipped", torch.ne(bp, raw, out=bo).mul_(bm))
         # Invalid pixels become gt = pred = 1 (x*1 + 0 and x*0 + 1 are exact): every error term
         # is exactly 0 there, and the one count each adds below (ratio 1 < threshold) is subtracted.
         om = torch.mul(bm, -1.0, out=bo).add_(1.0)
@@ -370,22 +376,32 @@ def depth_metrics(pred: torch.Tensor, gt: torch.Tensor, protocol: EvalProtocol, 
         d = torch.sub(bg, bp, out=ba)
         ad = torch.abs(d, out=bb)
         rg = torch.reciprocal(bg, out=bm)
-        acc["ad"] += ad.sum(dims)
-        acc["abs_rel"] += ad.mul_(rg).sum(dims)
+        put("ad", ad)
+        put("abs_rel", ad.mul_(rg))
         dd = d.mul_(d)
-        acc["sq"] += dd.sum(dims)
-        acc["sq_rel"] += torch.mul(dd, rg, out=bb).sum(dims)
+        put("sq", dd)
+        put("sq_rel", torch.mul(dd, rg, out=bb))
         r1 = torch.div(bg, bp, out=ba)
         th = torch.maximum(r1, torch.div(bp, bg, out=bb), out=bb)
         for key, t in (("c1", t1), ("c2", t2), ("c3", t3)):
-            acc[key] += torch.lt(th, t, out=bo).sum(dims).double() - n_invalid
+            put(key, torch.lt(th, t, out=bo))
         lr = r1.log_()
-        acc["l"] += lr.sum(dims)
-        acc["l2"] += torch.mul(lr, lr, out=bo).sum(dims)
-        acc["labs"] += lr.abs_().sum(dims)
+        put("l", lr)
+        put("l2", torch.mul(lr, lr, out=bo))
+        put("labs", lr.abs_())
         di = rg.sub_(bp.reciprocal_())
-        acc["isq"] += torch.mul(di, di, out=bo).sum(dims)
-        acc["iad"] += di.abs_().sum(dims)
+        put("isq", torch.mul(di, di, out=bo))
+        put("iad", di.abs_())
+    total = torch.zeros((len(_SUMS), B), dtype=torch.float64, device=g.device)
+    for row in table:
+        total += row.double()
+    acc = dict(zip(_SUMS, total, strict=True))
+    n_valid = acc["valid"].to(torch.int64)
+    n_clipped = acc["clipped"].to(torch.int64)
+    # every invalid pixel (gt = pred = 1) added one count below each threshold
+    n_invalid = (rows * width - n_valid).double()
+    for key in ("c1", "c2", "c3"):
+        acc[key] = acc[key] - n_invalid
     n = n_valid.double()
     out: dict[str, torch.Tensor] = {}
     out["abs_rel"] = acc["abs_rel"] / n
