@@ -10,8 +10,9 @@ and ``median-seq`` with a cheap deterministic predictor:
 
 It prints peak resident memory (``resource.getrusage(RUSAGE_SELF).ru_maxrss`` of the child) and
 frames/s; the streamed peak should not grow with the length (the 4N / N ratio is printed).
+The whole-sequence baseline runs only with ``--whole`` (it doubles the run time).
 
-    python benchmarks/bench_eval_memory.py [--frames 100 --height 240 --width 320]
+    python benchmarks/bench_eval_memory.py [--frames 25 --height 240 --width 320 --whole]
 """
 
 from __future__ import annotations
@@ -89,9 +90,10 @@ def measure(path: Path, mode: str) -> dict:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("--frames", type=int, default=100, help="N (the long sequence has 4N)")
+    parser.add_argument("--frames", type=int, default=25, help="N (the long sequence has 4N; default 25)")
     parser.add_argument("--height", type=int, default=240)
     parser.add_argument("--width", type=int, default=320)
+    parser.add_argument("--whole", action="store_true", help="also measure the whole-sequence baseline")
     args = parser.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
         lengths = (args.frames, 4 * args.frames)
@@ -100,14 +102,19 @@ def main() -> None:
         print(f"{args.height}x{args.width}, scalings none+median+median-seq, peak RSS of a fresh process")
         print(f"{'mode':<9} {'frames':>6} {'peak MB':>8} {'frames/s':>9} {'abs_rel':>9}")
         table = {}
-        for mode in ("whole", "streamed"):
+        modes = ("whole", "streamed") if args.whole else ("streamed",)
+        for mode in modes:
             for n in lengths:
                 r = measure(paths[n], mode)
                 table[mode, n] = r
                 print(f"{mode:<9} {n:>6} {r['peak_mb']:>8.0f} {r['fps']:>9.1f} {r['abs_rel']:>9.5f}", flush=True)
-        for mode in ("whole", "streamed"):
+        for mode in modes:
             a, b = table[mode, lengths[0]], table[mode, lengths[1]]
-            print(f"{mode}: peak 4N/N {b['peak_mb'] / a['peak_mb']:.2f}x, frames/s 4N/N {b['fps'] / a['fps']:.2f}x")
+            print(f"{mode}: peak RSS {a['peak_mb']:.0f} MB at {lengths[0]} frames, {b['peak_mb']:.0f} MB at "
+                  f"{lengths[1]} frames, 4N/N {b['peak_mb'] / a['peak_mb']:.2f}x; "
+                  f"frames/s 4N/N {b['fps'] / a['fps']:.2f}x")
+        if not args.whole:
+            return
         s, w = table["streamed", lengths[1]], table["whole", lengths[1]]
         print(f"streamed vs whole at {lengths[1]} frames: peak {s['peak_mb'] / w['peak_mb']:.2f}x, "
               f"frames/s {s['fps'] / w['fps']:.2f}x")

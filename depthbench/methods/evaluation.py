@@ -170,7 +170,7 @@ def evaluate_and_record(predict: Predictor, test_paths: list[Path], *, dataset: 
         gt_kept: dict[int, np.ndarray] = {}
         cloud_pred: dict[int, np.ndarray] = {}
         with tempfile.TemporaryDirectory(prefix="depthbench-eval-") as tmp:
-            spill = None
+            spill = _Spill(Path(tmp) / "pred.f32") if "median-seq" in scalings else None
             for f, d, g in _chunks(predict, path, seq, frames, size=size, sparse_source=sparse_source,
                                    device=device, with_depth=oracle_depth):
                 pred_t, gt_t = torch.from_numpy(d), torch.from_numpy(g)
@@ -181,21 +181,16 @@ def evaluate_and_record(predict: Predictor, test_paths: list[Path], *, dataset: 
                         gt_kept[i] = g[j].copy()
                     if i in cloud_frames:
                         cloud_pred[i] = d[j].copy()
-                if "median-seq" in scalings:
-                    if spill is None:
-                        spill = np.lib.format.open_memmap(Path(tmp) / "pred.npy", mode="w+", dtype=np.float32,
-                                                          shape=(len(frames), *d.shape[1:]))
-                        written = 0
-                    spill[written:written + len(f)] = d
-                    written += len(f)
+                if spill is not None:
+                    spill.append(d)
             results = {s: ev.result() for s, ev in evaluators.items()}
             if "median-seq" in scalings:
                 results["median-seq"] = _evaluate_spilled(spill, seq, frames, dataset,
                                                           keep if primary == "median-seq" else set())
                 if primary == "median-seq":
                     for i in cloud_frames:
-                        cloud_pred[i] = np.array(spill[list(frames).index(i)])
-            del spill
+                        cloud_pred[i] = spill.read(list(frames).index(i), 1)[0]
+                spill.close()
         for scaling in scalings:
             result = results[scaling]
             per_scaling[scaling].append(result)
@@ -221,13 +216,47 @@ def _edges(dataset: str, scaling: str):
     return default_bin_edges(protocol_for(dataset, scaling=scaling))
 
 
-def _evaluate_spilled(spill: np.ndarray | None, seq: Sequence, frames: np.ndarray, dataset: str, keep: set):
+class _Spill:
+    """Predictions of one sequence in a plain float32 file, appended and read back in chunks.
+
+    Unlike a memory map, the written pages stay in the page cache and never count in the
+    process's resident memory, so the evaluation's peak does not grow with the sequence length.
+    """
+
+    def __init__(self, path: Path):
+        self._file = open(path, "w+b")  # noqa: SIM115 (closed by close(), after the second pass)
+        self.frame_shape: tuple[int, ...] | None = None
+        self.n_frames = 0
+
+    def append(self, depth: np.ndarray) -> None:
+        """Append (b, h, w) float32 predictions (every chunk of a sequence has the same h, w)."""
+        if self.frame_shape is None:
+            self.frame_shape = tuple(depth.shape[1:])
+        self._file.seek(0, 2)
+        self._file.write(np.ascontiguousarray(depth, dtype=np.float32).tobytes())
+        self.n_frames += len(depth)
+
+    def read(self, start: int, count: int) -> np.ndarray:
+        """(n, h, w) float32 predictions ``start`` to ``start + count`` (fewer at the end)."""
+        if self.frame_shape is None:
+            return np.zeros((0, 1, 1), np.float32)
+        n = max(0, min(count, self.n_frames - start))
+        per_frame = int(np.prod(self.frame_shape))
+        self._file.seek(start * per_frame * 4)
+        data = np.frombuffer(self._file.read(n * per_frame * 4), dtype=np.float32)
+        return data.reshape(n, *self.frame_shape).copy()
+
+    def close(self) -> None:
+        self._file.close()
+
+
+def _evaluate_spilled(spill: _Spill | None, seq: Sequence, frames: np.ndarray, dataset: str, keep: set):
     """The ``median-seq`` result of predictions spilled to disk (two passes of :func:`evaluate`)."""
 
     def batches():
         for s in range(0, len(frames), EVAL_CHUNK):
             idx = frames[s:s + EVAL_CHUNK]
-            pred = np.zeros((0, 1, 1), np.float32) if spill is None else np.array(spill[s:s + EVAL_CHUNK])
+            pred = np.zeros((0, 1, 1), np.float32) if spill is None else spill.read(s, EVAL_CHUNK)
             yield idx, torch.from_numpy(pred), torch.from_numpy(seq.read_depth(idx))
 
     return evaluate(batches, protocol_for(dataset, scaling="median-seq"), sequence=seq.sequence, keep_frames=keep)
