@@ -9,16 +9,20 @@ and ``median-seq`` with a cheap deterministic predictor:
   evaluation did before streaming.
 
 It prints peak resident memory (``resource.getrusage(RUSAGE_SELF).ru_maxrss`` of the child) and
-frames/s; the streamed peak should not grow with the length (the 4N / N ratio is printed).
-The whole-sequence baseline runs only with ``--whole`` (it doubles the run time).
+frames/s; the streamed peak should not grow with the length (the 4N / N ratio is printed), and
+the slope per frame between N and 4N extrapolates the peak of a 5,000-frame sequence.
+The whole-sequence baseline runs only with ``--whole`` (it doubles the run time). ``--env
+NAME=VALUE`` (repeatable) sets a variable in the children, e.g. ``MALLOC_ARENA_MAX=2`` to test
+an allocator setting.
 
-    python benchmarks/bench_eval_memory.py [--frames 25 --height 240 --width 320 --whole]
+    python benchmarks/bench_eval_memory.py [--frames 25 --height 240 --width 320 --whole --env A=B]
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import subprocess
 import sys
 import tempfile
@@ -83,8 +87,13 @@ def write_sequence(path: Path, n: int, height: int, width: int) -> Path:
     return path
 
 
-def measure(path: Path, mode: str) -> dict:
-    out = subprocess.run([sys.executable, "-c", CHILD, str(path), mode], check=True, capture_output=True, text=True)
+#: The sequence length the peak is extrapolated to (from the slope between N and 4N).
+EXTRAPOLATE_FRAMES = 5000
+
+
+def measure(path: Path, mode: str, env: dict[str, str] | None = None) -> dict:
+    out = subprocess.run([sys.executable, "-c", CHILD, str(path), mode], check=True, capture_output=True, text=True,
+                         env={**os.environ, **(env or {})})
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
@@ -94,18 +103,28 @@ def main() -> None:
     parser.add_argument("--height", type=int, default=240)
     parser.add_argument("--width", type=int, default=320)
     parser.add_argument("--whole", action="store_true", help="also measure the whole-sequence baseline")
+    parser.add_argument("--env", action="append", default=[], metavar="NAME=VALUE",
+                        help="environment variable for the measured processes (repeatable)")
     args = parser.parse_args()
+    env = {}
+    for item in args.env:
+        name, sep, value = item.partition("=")
+        if not sep or not name:
+            parser.error(f"--env: expected NAME=VALUE, got {item!r}")
+        env[name] = value
     with tempfile.TemporaryDirectory() as tmp:
         lengths = (args.frames, 4 * args.frames)
         paths = {n: write_sequence(Path(tmp) / "synthetic" / f"seq{n}.h5", n, args.height, args.width)
                  for n in lengths}
-        print(f"{args.height}x{args.width}, scalings none+median+median-seq, peak RSS of a fresh process")
+        extra = " ".join(f"{k}={v}" for k, v in env.items())
+        print(f"{args.height}x{args.width}, scalings none+median+median-seq, peak RSS of a fresh process"
+              + (f" ({extra})" if extra else ""))
         print(f"{'mode':<9} {'frames':>6} {'peak MB':>8} {'frames/s':>9} {'abs_rel':>9}")
         table = {}
         modes = ("whole", "streamed") if args.whole else ("streamed",)
         for mode in modes:
             for n in lengths:
-                r = measure(paths[n], mode)
+                r = measure(paths[n], mode, env)
                 table[mode, n] = r
                 print(f"{mode:<9} {n:>6} {r['peak_mb']:>8.0f} {r['fps']:>9.1f} {r['abs_rel']:>9.5f}", flush=True)
         for mode in modes:
@@ -113,6 +132,10 @@ def main() -> None:
             print(f"{mode}: peak RSS {a['peak_mb']:.0f} MB at {lengths[0]} frames, {b['peak_mb']:.0f} MB at "
                   f"{lengths[1]} frames, 4N/N {b['peak_mb'] / a['peak_mb']:.2f}x; "
                   f"frames/s 4N/N {b['fps'] / a['fps']:.2f}x")
+            slope = (b["peak_mb"] - a["peak_mb"]) / (lengths[1] - lengths[0])
+            far = a["peak_mb"] + slope * (EXTRAPOLATE_FRAMES - lengths[0])
+            print(f"{mode}: peak {a['peak_mb']:.0f} MB at {lengths[0]} frames, slope {slope:+.3f} MB/frame, "
+                  f"extrapolated {far:.0f} MB at {EXTRAPOLATE_FRAMES} frames")
         if not args.whole:
             return
         s, w = table["streamed", lengths[1]], table["whole", lengths[1]]
