@@ -6,9 +6,17 @@ plain eval-mode forward under ``torch.no_grad``, *after* = the inference path (b
 folded, channels_last, ``torch.inference_mode``; :mod:`depthbench.methods.networks.inference`),
 their ratio, and the largest difference of the two outputs relative to the largest output
 magnitude (``max |after - before| / max |before|``; target <= 1e-5). Batch-norm statistics are
-randomised (seed 0) so that folding is exercised with non-trivial values.
+randomised (seed 0) so that folding is exercised with non-trivial values, and the last
+convolution's bias is raised by 1 so that the non-negative output is not all zero (else the
+difference is trivially 0).
 
-    python benchmarks/bench_networks.py [--height 256 --width 384 --repeats 5 --threads N]
+With ``--variants`` the inference copy is also timed without channels_last (``no-cl``) and
+through TorchScript (``jit``: trace, freeze, ``optimize_for_inference``; ``jit-no-cl``), each
+against the current path in the same run. Every figure is the median over ``--rounds`` rounds
+(the variants interleaved in each round) of the per-round medians.
+
+    python benchmarks/bench_networks.py [--height 256 --width 384 --repeats 5 --rounds 3
+                                         --threads N --networks midas_small,tiny --variants]
 """
 
 from __future__ import annotations
@@ -20,7 +28,11 @@ import time
 import torch
 
 from depthbench.methods.networks import NETWORKS, build_network
-from depthbench.methods.networks.inference import max_relative_difference, set_inference_threads
+from depthbench.methods.networks.inference import (
+    inference_network,
+    max_relative_difference,
+    set_inference_threads,
+)
 
 
 def _median_seconds(fn, repeats: int) -> float:
@@ -44,6 +56,13 @@ def randomise_batchnorm(net: torch.nn.Module, seed: int = 0) -> None:
                 m.running_var.copy_(0.5 + torch.rand(n, generator=g))
                 m.weight.copy_(0.5 + torch.rand(n, generator=g))
                 m.bias.copy_(0.1 * torch.randn(n, generator=g))
+        convs = [m for m in net.modules() if isinstance(m, torch.nn.Conv2d) and m.bias is not None]
+        if convs:
+            convs[-1].bias.add_(1.0)
+
+
+VARIANTS = {"no-cl": {"channels_last": False}, "jit": {"jit": True},
+            "jit-no-cl": {"jit": True, "channels_last": False}}
 
 
 def main() -> None:
@@ -51,7 +70,10 @@ def main() -> None:
     parser.add_argument("--height", type=int, default=256)
     parser.add_argument("--width", type=int, default=384)
     parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--rounds", type=int, default=3, help="rounds of all timings; the median is reported")
     parser.add_argument("--threads", type=int, default=0, help="torch threads (0 = one per available core)")
+    parser.add_argument("--networks", default="", help="comma-separated names (default: all but hf)")
+    parser.add_argument("--variants", action="store_true", help="also time the no-cl / jit inference copies")
     args = parser.parse_args()
     if args.threads:
         torch.set_num_threads(args.threads)
@@ -59,24 +81,42 @@ def main() -> None:
         set_inference_threads()
     torch.manual_seed(0)
     image = torch.rand(1, 3, args.height, args.width, generator=torch.Generator().manual_seed(0))
-    print(f"input 1x3x{args.height}x{args.width}, {torch.get_num_threads()} threads, torch {torch.__version__}")
+    names = [n for n in args.networks.split(",") if n] or [n for n in NETWORKS.names() if n != "hf"]
+    print(f"input 1x3x{args.height}x{args.width}, {torch.get_num_threads()} threads, torch {torch.__version__}, "
+          f"median of {args.rounds} rounds")
+    extra = "".join(f" {v + ' fps':>14} {'diff':>8}" for v in VARIANTS) if args.variants else ""
     print(f"{'network':<14} {'parameters':>12} {'keys':>5} {'fp16 MB':>8} {'before fps':>10} {'after fps':>10} "
-          f"{'ratio':>6} {'max rel diff':>12}")
-    for name in NETWORKS.names():
-        if name == "hf":  # needs a model directory
-            continue
+          f"{'ratio':>6} {'max rel diff':>12}{extra}")
+    for name in names:
         net = build_network(name).eval()
         randomise_batchnorm(net)
         params = net.num_parameters()
         with torch.no_grad():
             reference = net(image)
-            before = _median_seconds(lambda net=net: net(image), args.repeats)
         with torch.inference_mode():
             fast = net(image)
-            after = _median_seconds(lambda net=net: net(image), args.repeats)
+        timed = {"before": (torch.no_grad, lambda net=net: net(image)),
+                 "after": (torch.inference_mode, lambda net=net: net(image))}
+        diffs = {}
+        if args.variants:
+            for variant, options in VARIANTS.items():
+                copy = inference_network(net, **options)
+                x = image.contiguous(memory_format=torch.channels_last) if options.get("channels_last", True) else image
+                with torch.inference_mode():
+                    diffs[variant] = max_relative_difference(copy(x), reference)
+                timed[variant] = (torch.inference_mode, lambda copy=copy, x=x: copy(x))
+        rounds: dict[str, list[float]] = {k: [] for k in timed}
+        for _ in range(args.rounds):
+            for key, (mode, fn) in timed.items():
+                with mode():
+                    rounds[key].append(_median_seconds(fn, args.repeats))
+        seconds = {k: statistics.median(v) for k, v in rounds.items()}
+        before, after = seconds["before"], seconds["after"]
         diff = max_relative_difference(fast, reference)
+        row = "".join(f" {1 / seconds[v]:>8.2f} {seconds['after'] / seconds[v]:>4.2f}x {diffs[v]:>8.1e}"
+                      for v in VARIANTS) if args.variants else ""
         print(f"{name:<14} {params:>12,} {len(net.state_dict()):>5} {2 * params / 1e6:>8.1f} {1 / before:>10.2f} "
-              f"{1 / after:>10.2f} {before / after:>5.2f}x {diff:>12.1e}", flush=True)
+              f"{1 / after:>10.2f} {before / after:>5.2f}x {diff:>12.1e}{row}", flush=True)
 
 
 if __name__ == "__main__":

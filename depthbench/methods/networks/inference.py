@@ -28,12 +28,14 @@ from __future__ import annotations
 
 import copy
 import os
+import warnings
+import weakref
 
 import torch
 from torch import nn
 
 __all__ = ["inference_network", "fold_batchnorm", "inference_threads", "set_inference_threads",
-           "max_relative_difference", "FOLD_TOLERANCE"]
+           "max_relative_difference", "FOLD_TOLERANCE", "TracedInference"]
 
 #: Largest accepted difference between a folded copy and the eval-mode network on the probe
 #: image, relative to the largest output magnitude.
@@ -155,13 +157,16 @@ def _probe(net: nn.Module) -> torch.Tensor:
     return image.to(device=device, dtype=dtype)
 
 
-def inference_network(net: nn.Module, *, fold: bool = True, channels_last: bool = True) -> nn.Module:
+def inference_network(net: nn.Module, *, fold: bool = True, channels_last: bool = True,
+                      jit: bool = False) -> nn.Module:
     """An inference copy of ``net`` (see the module docstring); ``net`` itself is not changed.
 
     Args:
         net: a depth network (any ``nn.Module`` taking a (B, 3, H, W) image).
         fold: fold batch norms into the preceding convolutions.
         channels_last: store the 4-D weights in ``torch.channels_last`` memory format.
+        jit: wrap the copy in a :class:`TracedInference` (TorchScript trace, freeze and
+            ``optimize_for_inference`` per input shape, checked against ``net``).
     Returns:
         the copy, in eval mode, without gradients; call it under :func:`torch.inference_mode`
         (with its input in ``channels_last`` for the fastest convolutions).
@@ -185,9 +190,79 @@ def inference_network(net: nn.Module, *, fold: bool = True, channels_last: bool 
                     fused = folded
     if channels_last:
         fused = fused.to(memory_format=torch.channels_last)
+    if jit:
+        return TracedInference(fused, net, channels_last=channels_last)
     return fused
 
 
 def _as_tensor(out) -> torch.Tensor:
     """The first tensor of a network output (a tensor, or a list of them finest first)."""
     return out[0] if isinstance(out, (list, tuple)) else out
+
+
+class TracedInference(nn.Module):
+    """An inference copy run through TorchScript: traced, frozen and ``optimize_for_inference``.
+
+    A trace bakes the input shape into the graph (padding sizes, interpolation sizes), so one
+    graph is built per (shape, dtype, device) on its first call, and kept only if its output
+    differs from the eval-mode ``reference`` network on that very input by at most
+    :data:`FOLD_TOLERANCE` of the largest output magnitude; otherwise, or when tracing fails,
+    that shape keeps the eager copy. Multi-scale calls always use the eager copy.
+
+    Args:
+        eager: the eager inference copy (eval mode, batch norms folded).
+        reference: the network it was made from, held weakly; without it (collected) a new
+            shape keeps the eager copy.
+        channels_last: give the graph its input in ``torch.channels_last`` memory format.
+    """
+
+    def __init__(self, eager: nn.Module, reference: nn.Module, *, channels_last: bool = True):
+        super().__init__()
+        self.eager = eager
+        self.channels_last = channels_last
+        self.__dict__["_reference"] = weakref.ref(reference)
+        self.__dict__["_graphs"] = {}
+        self.__dict__["_is_inference_copy"] = True
+        self.eval()
+
+    def graph_for(self, image: torch.Tensor):
+        """The checked TorchScript graph for ``image``'s shape, dtype and device (None: eager)."""
+        key = (tuple(image.shape), image.dtype, image.device)
+        graphs = self.__dict__["_graphs"]
+        if key not in graphs:
+            graphs[key] = self._build(image)
+        return graphs[key]
+
+    def _build(self, image: torch.Tensor):
+        reference = self.__dict__["_reference"]()
+        if reference is None or reference.training:
+            return None
+        with torch.inference_mode(False), torch.no_grad(), warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # tracer warnings about shape-dependent Python values
+            x = image.clone()
+            if self.channels_last:
+                x = x.contiguous(memory_format=torch.channels_last)
+            try:
+                graph = torch.jit.trace(self.eager, x, check_trace=False)
+                graph = torch.jit.optimize_for_inference(torch.jit.freeze(graph.eval()))
+                graph(x)  # the profiling executor specialises on the first calls
+                out = _as_tensor(graph(x))
+            except Exception:  # noqa: BLE001 - any tracing failure falls back to the eager copy
+                return None
+            expected = _as_tensor(reference(image.clone()))
+            if not isinstance(out, torch.Tensor) or out.shape != expected.shape:
+                return None
+            if max_relative_difference(out, expected) > FOLD_TOLERANCE:
+                return None
+        return graph
+
+    def forward(self, image: torch.Tensor, *, multiscale: bool = False):
+        """As the eager copy's forward: (B, 3, H, W) float RGB in [0, 1] → (B, 1, H, W)."""
+        if multiscale or self.training:
+            return self.eager(image, multiscale=multiscale) if multiscale else self.eager(image)
+        graph = self.graph_for(image)
+        if graph is None:
+            return self.eager(image)
+        if self.channels_last:
+            image = image.contiguous(memory_format=torch.channels_last)
+        return graph(image)
