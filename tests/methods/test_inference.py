@@ -130,3 +130,68 @@ def test_inference_threads_is_the_available_cores():
     import os
 
     assert inference_threads() == len(os.sched_getaffinity(0))
+
+
+def test_traced_inference_matches_eval_forward_per_shape():
+    from depthbench.methods.networks.inference import TracedInference
+
+    torch.manual_seed(0)
+    net = build_network("tiny")
+    _randomise_bn(net)
+    net.eval()
+    traced = inference_network(net, jit=True)
+    assert isinstance(traced, TracedInference) and _bn_count(traced) == 0
+    for image in (_image(h=32, w=32, b=1), _image(h=32, w=64, b=1)):
+        with torch.no_grad():
+            reference = net(image)
+        with torch.inference_mode():
+            fast = traced(image)
+            assert traced.graph_for(image) is not None  # the TorchScript graph, not the eager fallback
+            multi = traced(image, multiscale=True)
+        assert reference.abs().max() > 0
+        assert fast.shape == reference.shape
+        assert max_relative_difference(fast, reference) <= 1e-5
+        assert max_relative_difference(multi[0], reference) <= 1e-5
+    assert len(traced.__dict__["_graphs"]) == 2  # one graph per input shape
+
+
+def test_traced_inference_falls_back_to_the_eager_copy(monkeypatch):
+    import depthbench.methods.networks.inference as inference
+
+    torch.manual_seed(0)
+    net = build_network("tiny")
+    _randomise_bn(net)
+    net.eval()
+    image = _image(h=32, w=32, b=1)
+    with torch.no_grad():
+        reference = net(image)
+    monkeypatch.setattr(inference, "FOLD_TOLERANCE", -1.0)  # every traced output "differs"
+    traced = inference_network(net, fold=False, jit=True)
+    with torch.inference_mode():
+        out = traced(image)
+        assert traced.graph_for(image) is None
+    torch.testing.assert_close(out, reference)
+
+
+class _DictOutput(nn.Module):
+    """A module whose dict output the tracer refuses."""
+
+    def __init__(self):
+        super().__init__()
+        self.conv = nn.Conv2d(3, 2, 3, padding=1)
+
+    def forward(self, x):
+        return {"depth": self.conv(x)}
+
+
+def test_traced_inference_keeps_the_eager_copy_when_tracing_fails():
+    torch.manual_seed(0)
+    net = _DictOutput().eval()
+    image = _image(b=1)
+    traced = inference_network(net, jit=True)
+    with torch.no_grad():
+        expected = net(image)["depth"]
+    with torch.inference_mode():
+        out = traced(image)
+        assert traced.graph_for(image) is None
+    torch.testing.assert_close(out["depth"], expected)
