@@ -19,6 +19,11 @@ cached on the network and rebuilt when a parameter or buffer changes (a training
 ``load_state_dict``, a move to another device). Training and ``torch.no_grad`` calls keep the
 plain forward, so training numerics do not change.
 
+``inference_network(net, jit=True)`` wraps the copy in a :class:`TracedInference`: one
+TorchScript graph per input shape (trace, ``torch.jit.freeze``, ``torch.jit.optimize_for_inference``),
+used only where it equals the eval network to :data:`FOLD_TOLERANCE` on its first input, the
+eager copy otherwise. It is opt-in: on midas_small it measured no faster than the eager copy.
+
 :func:`inference_threads` is the number of CPU cores this process may run on
 (``os.sched_getaffinity``); :func:`set_inference_threads` gives torch that many threads
 (unless ``OMP_NUM_THREADS`` is set).
