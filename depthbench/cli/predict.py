@@ -152,10 +152,10 @@ def run(args: argparse.Namespace) -> int:
     if hasattr(cfg, "min_depth_m") and hasattr(cfg, "max_depth_m") and primary == "none":
         from depthbench.methods.evaluation import bounds_warning, count_at_bounds, range_report
 
-        report = range_report(count_at_bounds(pred, cfg.min_depth_m, cfg.max_depth_m), cfg.min_depth_m,
-                              cfg.max_depth_m)
-        if bounds_warning(report):
-            print(bounds_warning(report))
+        warning = bounds_warning(range_report(count_at_bounds(pred, cfg.min_depth_m, cfg.max_depth_m),
+                                              cfg.min_depth_m, cfg.max_depth_m))
+        if warning:
+            print(warning)
     if args.cloud:
         from depthbench.geometry.pointcloud import fuse_depth_maps, write_ply
 

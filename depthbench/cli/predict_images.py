@@ -413,8 +413,9 @@ def run_images(args) -> int:
         tmp.write_text(json.dumps(manifest, indent=2) + "\n")
     kind = "metric depth maps" if model.metric else "relative inverse depth maps (unknown scale and shift)"
     print(f"{len(written)} {kind} -> {out}" + (f"; {len(skipped)} input(s) skipped" if skipped else ""))
-    if model.depth_range is not None and bounds_warning(range_report(counts, *model.depth_range)):
-        print(bounds_warning(range_report(counts, *model.depth_range)))
+    warning = bounds_warning(range_report(counts, *model.depth_range)) if model.depth_range else None
+    if warning:
+        print(warning)
     if not written:
         raise InputError(args.images, f"no image could be read ({len(skipped)} skipped)")
     return 0

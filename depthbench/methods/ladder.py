@@ -140,28 +140,26 @@ def photometric_scale_limit(test_paths: list[Path], size: tuple[int, int] | None
 
 def pose_scale_vs_gt(paths: list[Path], pose_source: str, *, step: int = 10) -> dict | None:
     """How the pose source's metric scale compares with GT: the summed length of its relative
-    translations over ``step`` frames divided by GT's (1 = right scale). None when the source is
-    GT or a file lacks it."""
+    translations between frames 0, step, 2 step, ... divided by GT's (1 = right scale), over the
+    pairs where both sources' poses are finite. None when the source is GT or a file lacks it."""
     from depthbench.datasets.format import Sequence
 
     if pose_source == "gt":
         return None
-    num = den = 0.0
+    lengths = {pose_source: 0.0, "gt": 0.0}
     for path in paths:
         seq = Sequence(path)
         if pose_source not in seq.pose_sources or "gt" not in seq.pose_sources:
             return None
-        for name, acc in ((pose_source, "num"), ("gt", "den")):
-            T = seq.poses(name)
-            ok = np.isfinite(T).all(axis=(1, 2))
-            T = T[ok] if ok.all() else T
-            rel = [np.linalg.inv(T[i]) @ T[i + step] for i in range(0, len(T) - step, step)]
-            length = float(sum(np.linalg.norm(r[:3, 3]) for r in rel))
-            if acc == "num":
-                num += length
-            else:
-                den += length
-    return {"pose_source": pose_source, "scale": num / den if den > 0 else None, "step_frames": step}
+        poses = {name: seq.poses(name) for name in lengths}
+        ok = np.all([np.isfinite(T).all(axis=(1, 2)) for T in poses.values()], axis=0)
+        i = np.arange(0, len(ok) - step, step)
+        i = i[ok[i] & ok[i + step]]
+        for name, T in poses.items():
+            rel = np.linalg.solve(T[i], T[i + step])  # inv(T_i) @ T_{i+step}
+            lengths[name] += float(np.linalg.norm(rel[:, :3, 3], axis=1).sum())
+    den = lengths["gt"]
+    return {"pose_source": pose_source, "scale": lengths[pose_source] / den if den > 0 else None, "step_frames": step}
 
 
 @torch.no_grad()

@@ -24,7 +24,6 @@ from depthbench.methods.losses import ReprojectionResult, min_reprojection_loss,
 from depthbench.methods.networks.official import OFFICIAL_PREFIX, official_checkpoint, official_for_filename
 
 __all__ = [
-    "soft_range",
     "soft_clamp",
     "HEADS",
     "needs_gt_depth",
@@ -142,7 +141,7 @@ def is_grey(batch: dict) -> bool:
     return bool(flag.all()) if flag is not None else False
 
 
-#: How far outside [0, 1] σ may go in :func:`soft_range` (beyond, it is clamped): far enough for
+#: How far outside [0, 1] σ may go in the ``sigma`` head (beyond, it is clamped): far enough for
 #: depths of ~1000 m and ~0.01 m, near enough that nothing overflows.
 SIGMA_RANGE = (-0.05, 1.5)
 #: How far :func:`soft_clamp` continues below and above its range, in units of the end value
@@ -167,20 +166,6 @@ def soft_clamp(x: Tensor, lo: float, hi: float) -> Tensor:
     low = lo * torch.exp(((x - lo) / lo).clamp(e_lo, 0.0))
     high = hi * torch.exp(((x - hi) / hi).clamp(0.0, e_hi))
     return torch.where(x < lo, low, torch.where(x > hi, high, x))
-
-
-def soft_range(sigma: Tensor, min_disp: float, max_disp: float) -> Tensor:
-    """``min_disp + (max_disp - min_disp) · σ`` on [0, 1], continued below 0 and above 1 by
-    exponentials with the same value and slope at the ends (:func:`soft_clamp`), for σ within
-    :data:`SIGMA_RANGE`.
-
-    Args:
-        sigma: any shape, unbounded.
-    Returns:
-        disparity > 0 (1/m), finite, same shape.
-    """
-    sigma = sigma.clamp(*SIGMA_RANGE)
-    return soft_clamp(min_disp + (max_disp - min_disp) * sigma, min_disp, max_disp)
 
 
 class MetricHead(nn.Module):
@@ -282,10 +267,10 @@ class MetricHead(nn.Module):
 
 
 def needs_gt_depth(net: nn.Module | None) -> bool:
-    """True when ``net`` (or the module a wrapper holds) is an oracle that reads GT depth."""
-    while net is not None and hasattr(net, "module") and isinstance(net.module, nn.Module):
-        net = net.module
-    return bool(getattr(net, "needs_gt_depth", False))
+    """True when ``net`` (or the module a DDP / autocast wrapper holds) is an oracle that reads GT depth."""
+    from depthbench.methods.training import unwrap
+
+    return net is not None and bool(getattr(unwrap(net), "needs_gt_depth", False))
 
 
 def relative_inverse(net: nn.Module, images: Tensor, size: tuple[int, int], *,

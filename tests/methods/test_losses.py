@@ -187,17 +187,22 @@ def test_photometric_loss_is_low_for_the_true_depth_and_pose_and_grows_with_a_wr
     assert losses[1.1] > 1.1 * losses[1.0] and losses[0.9] > 1.1 * losses[1.0], losses
 
 
-def test_soft_range_is_linear_inside_and_keeps_a_gradient_outside():
-    from depthbench.methods.selfsup import soft_range
+def _sigma_head_disparity(sigma):
+    from depthbench.methods.selfsup import MetricHead
 
+    head = MetricHead(0.1, 10.0, parametrisation="sigma").double()  # a = 1, b = 0: σ = d̃ = s
+    return head(sigma.view(1, 1, 1, -1))[1].flatten()
+
+
+def test_sigma_head_is_linear_inside_and_keeps_a_gradient_outside():
     sigma = torch.tensor([-0.02, -0.001, 0.0, 0.5, 1.0, 1.2, -5.0, 9.0], dtype=torch.float64, requires_grad=True)
-    disp = soft_range(sigma, 0.1, 10.0)
+    disp = _sigma_head_disparity(sigma)
     torch.testing.assert_close(disp[2:5], torch.tensor([0.1, 5.05, 10.0], dtype=torch.float64))
     assert (disp > 0).all() and torch.isfinite(disp).all() and disp[0] < disp[1] < 0.1 and disp[5] > 10.0
     assert 1.0 / disp[6] < 2000.0  # bounded far depth: never inf
     disp.sum().backward()
     assert (sigma.grad[:6] > 0).all() and sigma.grad[6] == 0 and sigma.grad[7] == 0
-    torch.autograd.gradcheck(lambda x: soft_range(x, 0.1, 10.0),
+    torch.autograd.gradcheck(_sigma_head_disparity,
                              (torch.tensor([-0.03, 0.4, 1.2], dtype=torch.float64, requires_grad=True),))
 
 
