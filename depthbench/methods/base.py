@@ -227,7 +227,8 @@ def train_and_evaluate(*, method: str, cfg: Any, run_dir: Path, data, task=None,
     test sequences under each scaling and writes the summary with the run's provenance: preset,
     train / test sequences, pose source (and whether it is GT, and which non-GT metric sources
     the data offer), sparse source (and whether it is GT-derived), every network's checkpoint
-    file and sha256, device, seed (git commit, dirty flag and versions come with every summary).
+    file and sha256, device, seed, the parameter count of each trained module and the wall time
+    of training and evaluation (git commit, dirty flag and versions come with every summary).
 
     Args:
         predictor: a callable returning the :data:`~depthbench.methods.evaluation.Predictor`
@@ -241,6 +242,8 @@ def train_and_evaluate(*, method: str, cfg: Any, run_dir: Path, data, task=None,
     Returns:
         ``{"headline": str, "results": {scaling: EvalResult}}``.
     """
+    import time
+
     import numpy as np
 
     from depthbench.core.config import to_dict
@@ -250,6 +253,7 @@ def train_and_evaluate(*, method: str, cfg: Any, run_dir: Path, data, task=None,
     from depthbench.methods.training import dist_context, fit
 
     run_dir = Path(run_dir)
+    started = time.perf_counter()
     ctx = dist_context(device_spec(cfg))
     if not ctx.is_main:  # under torchrun: the other ranks train; rank 0 alone evaluates and writes
         if task is not None:
@@ -299,6 +303,10 @@ def train_and_evaluate(*, method: str, cfg: Any, run_dir: Path, data, task=None,
             "device": str(ctx.device),
             "data": data.describe(),
         }
+        if task is not None:  # the size of what was trained, for a fair comparison of methods
+            provenance["trained_parameters"] = {name: sum(p.numel() for p in m.parameters())
+                                                for name, m in task.modules().items()}
+        provenance["wall_s"] = round(time.perf_counter() - started, 1)
         for key, value in provenance.items():
             fields.setdefault(key, value)
         if not results:  # no test sequence has GT depth: trained, not scored

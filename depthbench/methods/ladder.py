@@ -93,8 +93,10 @@ def photometric_scale_limit(test_paths: list[Path], size: tuple[int, int] | None
     GT / prediction is ``1 / s*`` (``ratio_limit``), the best the data allow.
 
     Returns:
-        ``{"pose_source", "scales", "losses", "s_star", "ratio_limit", "sharpness"}`` with
-        ``sharpness`` = L(1.1) / L(1.0) (how strongly the loss pins the scale).
+        ``{"pose_source", "scales", "losses", "s_star", "at_grid_edge", "ratio_limit", "sharpness"}``
+        with ``sharpness`` = L(1.1) / L(1.0) (how strongly the loss pins the scale) and
+        ``at_grid_edge`` "upper" / "lower" when the least loss is at an end of the grid (the
+        optimum lies beyond it: ``ratio_limit`` is then only a bound), else None.
     """
     from depthbench.datasets.format import Sequence
     from depthbench.datasets.loader import SnippetDataset
@@ -126,7 +128,8 @@ def photometric_scale_limit(test_paths: list[Path], size: tuple[int, int] | None
                 totals[j] += float(loss) * len(items)
             count += len(items)
     losses = totals / max(count, 1)
-    k = int(np.clip(np.argmin(losses), 1, len(scales) - 2))
+    best = int(np.argmin(losses))
+    k = int(np.clip(best, 1, len(scales) - 2))
     y0, y1, y2 = losses[k - 1:k + 2]
     h = scales[1] - scales[0]
     den = y0 - 2 * y1 + y2
@@ -134,7 +137,10 @@ def photometric_scale_limit(test_paths: list[Path], size: tuple[int, int] | None
     s_star = float(np.clip(s_star, scales[0], scales[-1]))
     one = int(np.argmin(np.abs(scales - 1.0)))
     sharp = int(np.argmin(np.abs(scales - 1.1)))
+    # the least loss at an end of the grid: the optimum lies beyond it, s_star is only a bound
+    edge = "upper" if best == len(scales) - 1 else "lower" if best == 0 else None
     return {"pose_source": used, "scales": scales.tolist(), "losses": losses.tolist(), "s_star": s_star,
+            "at_grid_edge": edge,
             "ratio_limit": 1.0 / s_star, "sharpness": float(losses[sharp] / losses[one]) if losses[one] > 0 else None}
 
 

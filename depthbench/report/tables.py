@@ -461,6 +461,15 @@ def _network_text(cfg: dict, role: str, frozen: bool) -> str:
     return f"frozen {text}" if frozen else text
 
 
+def _limit_text(limit: dict | None) -> str:
+    """A photometric limit's ratio, as a bound (≤ / ≥) when the optimum lay beyond the grid."""
+    ratio = (limit or {}).get("ratio_limit")
+    if not isinstance(ratio, float):
+        return ""
+    bound = {"upper": "≤ ", "lower": "≥ "}.get((limit or {}).get("at_grid_edge"), "")
+    return f"{bound}{ratio:.3f}"
+
+
 def _ladder_texts(e: Entry) -> dict[str, str]:
     s, cfg = e.runs[0].summary, e.runs[0].config or {}
     losses = s.get("losses") if isinstance(s.get("losses"), dict) else {}
@@ -469,16 +478,15 @@ def _ladder_texts(e: Entry) -> dict[str, str]:
     pose = s.get("pose_source") or ""
     scale = (s.get("pose_scale_vs_gt") or {}).get("scale")
     scale_train = (s.get("pose_scale_vs_gt_train") or {}).get("scale")
-    limit = (s.get("scale_limit") or {}).get("ratio_limit")
-    limit_train = (s.get("scale_limit_train") or {}).get("ratio_limit")
+
     quality = (s.get("teacher_quality") or {}).get("abs_rel")
     return {"rung": ladder_rung(e) or "reference", "student": _network_text(cfg, "student", frozen)
             if e.method == "selftune" else e.display_name, "teacher": teacher,
             "poses": pose + (" (GT)" if pose == "gt" else ""),
             "pose_scale": f"{scale:.3f}" if isinstance(scale, float) else "",
             "pose_scale_train": f"{scale_train:.3f}" if isinstance(scale_train, float) else "",
-            "limit": f"{limit:.3f}" if isinstance(limit, float) else "",
-            "limit_train": f"{limit_train:.3f}" if isinstance(limit_train, float) else "",
+            "limit": _limit_text(s.get("scale_limit")),
+            "limit_train": _limit_text(s.get("scale_limit_train")),
             "teacher_abs_rel": f"{quality:.3f}" if isinstance(quality, float) else "",
             "ratio": _fmt_ratio(e.scale_stats("median"))}
 

@@ -53,6 +53,7 @@ def test_rung_a_recovers_the_metric_scale_within_two_percent(flight_root, tmp_pa
     assert summary["student_frozen"] is True and summary["pose_source_is_gt"] is True
     # the data's own limit: the photometric optimum over scales of GT depth is at the true scale
     assert abs(summary["scale_limit"]["ratio_limit"] - 1.0) < 0.02
+    assert summary["scale_limit"]["at_grid_edge"] is None
     assert summary["scale_limit"]["sharpness"] > 1.0
     assert summary["prediction_range"]["warning"] is False
     assert summary["head_search"]["evaluations"] > 40

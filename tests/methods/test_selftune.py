@@ -35,6 +35,10 @@ def test_tiny_run_writes_a_run_directory_with_finite_metrics(synthetic_root, tin
     summary = json.loads((run_dir / "summary.json").read_text())
     assert summary["losses"] == {"photo": True, "d": True, "c": True}
     assert summary["pose_source"] == "vio-sim" and summary["from_scratch"] is False
+    from depthbench.methods.networks import build_network
+
+    tiny = sum(p.numel() for p in build_network("tiny", output_activation="softplus").parameters())
+    assert summary["trained_parameters"] == {"student": tiny, "head": 2} and summary["wall_s"] > 0
     curves = run.curves()
     assert {"photo", "distill", "consistency", "total"} <= set(curves)
     assert len(run.samples()) == 4 and (run_dir / "cloud" / "source.npz").exists()

@@ -36,7 +36,7 @@ def _write(root):
             if quality is not None:
                 extra["teacher_quality"] = {"abs_rel": quality}
             if rung in ("A", "B"):
-                extra["scale_limit"] = {"ratio_limit": 0.983}
+                extra["scale_limit"] = {"ratio_limit": 0.983, "at_grid_edge": "upper" if rung == "B" else None}
             wr.write_summary(method="selftune", dataset="euroc", ablation=ablation, seed=0, primary_scaling="none",
                              evaluations=evals, extra=extra)
     with RunWriter(root / "md2") as wr:
@@ -61,6 +61,7 @@ def test_ladder_table_orders_rungs_marks_oracles_and_shows_the_limits(tmp_path):
     a = by_rung["A"]
     assert a.md["student"].startswith("frozen oracle:sigma=0") and a.md["poses"] == "gt (GT)"
     assert a.md["limit"] == "0.983" and a.md["pose_scale"] == ""
+    assert by_rung["B"].md["limit"] == "≤ 0.983"  # the optimum lay beyond the scale grid: only a bound
     assert by_rung["B"].md["pose_scale"] == "1.016"
     assert by_rung["D-oracle0.1"].md["teacher"] == "oracle:sigma=0.1"
     assert by_rung["D-oracle0.1"].md["teacher_abs_rel"] == "0.090"
