@@ -17,14 +17,21 @@
 A second demo reuses what is done: native data and sequence files that exist, runs that are
 complete (an interrupted one starts over); ``--fresh`` redoes everything.
 
-Independent jobs run two at a time, each in its own process on one thread (on a two-core
-machine that is faster than one process on two threads). ``--quick`` runs a subset (EuRoC only,
+The jobs form one graph (each sequence synthesised by its own job, each dataset prepared once its
+sequences exist, its runs started once it is prepared) run two at a time, each in its own
+process on one thread (on a two-core machine that is faster than one process on two threads),
+the job with the most work waiting behind it first (:mod:`depthbench.cli.jobs`); every job's
+output is kept in ``OUT/logs/``. ``--quick`` runs a subset (EuRoC only,
 fewer frames, the main rows of Tables I and II).
 """
 
 from __future__ import annotations
 
 import argparse
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from depthbench.cli.jobs import Job
 
 HELP = "run the end-to-end demo on the embedded synthetic world (synth, prepare, every method, report)"
 EXAMPLES = """\
@@ -69,13 +76,20 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="re-synthesise and re-prepare even where the demo's data already exist")
 
 
-def _jobs(args, out) -> list[list[tuple[str, list[str]]]]:
-    """Stages of (label, depthbench argv) jobs; the jobs of one stage are independent.
+#: Expected seconds per rendered camera frame on one core, by native format (for the order of the
+#: jobs only): EuRoC renders a stereo pair, OpenLORIS colour, aligned depth and two fisheyes.
+_SYNTH_COST_S = {"euroc-asl": 0.7, "openloris-package": 2.0, "scannet-sens": 0.75}
+
+
+def _jobs(args, out) -> list[list[Job]]:
+    """Stages of jobs (synth, prepare, methods). Each sequence is synthesised by its own job, each
+    dataset is prepared once its sequences exist and its runs start once it is prepared, so the
+    stages overlap (see :func:`depthbench.cli.jobs.run_jobs`).
 
     What is done is not redone (unless ``--fresh``): native data and sequence files that exist,
     complete runs. An interrupted run (``<id>.partial``) starts over (``--force``).
     """
-    from depthbench.cli.jobs import ladder_jobs, pending_run
+    from depthbench.cli.jobs import Job, ladder_jobs, pending_run, run_cost
 
     frames = args.frames or (48 if args.quick else 120)
     datasets = DATASETS[:1] if args.quick else DATASETS
@@ -87,9 +101,10 @@ def _jobs(args, out) -> list[list[tuple[str, list[str]]]]:
         folder = native / name / ("scans" if fmt == "scannet-sens" else "") / seq
         return [folder / "vins_estimator.bag"] if name in VIO_DATASETS else [folder]
 
-    synth = [(f"synth {fmt}", ["synth", fmt, "--out", str(native / name), "--preset", "demo", "--frames", str(frames),
-                                "--sequences", *seqs, "--quiet"]) for name, fmt, seqs, _ in datasets
-             if not have([p for seq in seqs for p in native_files(name, fmt, seq)])]
+    synth = [Job(f"synth {fmt} {seq}", ("synth", fmt, "--out", str(native / name), "--preset", "demo", "--frames",
+                                         str(frames), "--sequences", seq, "--quiet"), cost=_SYNTH_COST_S[fmt] * frames)
+             for name, fmt, seqs, _ in datasets for seq in seqs if not have(native_files(name, fmt, seq))]
+    synth_of = {name: tuple(f"synth {fmt} {seq}" for seq in seqs) for name, fmt, seqs, _ in datasets}
     # the simulated VIO is imported as the users of real data import theirs (VINS-Mono's csv and the
     # points of its bag); ScanNet has no VIO: its own (GT) camera poses supervise, as in the paper
     vio = {name: ["--poses", str(native / name / "{sequence}" / "vins_result_no_loop.csv") + ":vins",
@@ -103,33 +118,35 @@ def _jobs(args, out) -> list[list[tuple[str, list[str]]]]:
         todo = [seq for seq in seqs if args.fresh or not _prepared(data / name / f"{seq}.h5", SPARSE_SOURCES[name])]
         if todo:
             stale = args.fresh or any((data / name / f"{seq}.h5").exists() for seq in todo)
-            prepare.append((f"prepare {name}", ["prepare", name, "--src", str(native / name), "--out", str(data),
-                                                "--size", "256x384", "--sequences", *todo, *vio.get(name, []),
-                                                "--no-progress", *(["--force"] if stale else [])]))
+            prepare.append(Job(f"prepare {name}", ("prepare", name, "--src", str(native / name), "--out", str(data),
+                                                   "--size", "256x384", "--sequences", *todo, *vio.get(name, []),
+                                                   "--no-progress", *(["--force"] if stale else [])),
+                               synth_of[name], 10.0 * len(todo)))
     common = ["--preset", "cpu", "--runs", str(runs), "--no-progress"]
     method_jobs = []
     for name, _, _, setting in datasets:
+        after = (f"prepare {name}",)
         data_args = ["--dataset", name, "--set", f"data.root={data}", "--set", f"data.setting={setting}"]
         if name == "scannet":
             data_args += ["--set", "data.pose_source=gt"]
         ablations = (["full", "no-lc", "photo-only", "scratch"] if args.quick else EUROC_ABLATIONS) \
             if name == "euroc" else ["full"]
         for ablation in ablations:
-            method_jobs.append((f"selftune {ablation} {name}", ["run", "selftune", "--ablation", ablation,
-                                                                  *data_args, *common]))
+            method_jobs.append(Job(f"selftune {ablation} {name}", ("run", "selftune", "--ablation", ablation,
+                                                                    *data_args, *common), after,
+                                   run_cost("selftune", name)))
         baselines = QUICK_BASELINES if args.quick else BASELINES
         for method in baselines:
             sparse = ["--set", f"data.sparse_source={SPARSE_SOURCES[name]}"] if method in SPARSE_METHODS else []
-            method_jobs.append((f"{method} {name}", ["run", method, *data_args, *sparse, *common]))
+            method_jobs.append(Job(f"{method} {name}", ("run", method, *data_args, *sparse, *common), after,
+                                   run_cost(method, name)))
         if name == "euroc" and not args.quick:
-            method_jobs.append(("teacher-median teacher=depth euroc", ["run", "teacher-median", "--ablation",
-                                                                       "teacher=depth", *data_args, *common]))
+            method_jobs.append(Job("teacher-median teacher=depth euroc", ("run", "teacher-median", "--ablation",
+                                                                          "teacher=depth", *data_args, *common),
+                                   after, run_cost("teacher-median", name)))
         if not args.quick:  # Table V: the scale-recovery ladder (SelfTune full and Monodepth2 are above)
-            method_jobs += ladder_jobs(name, data_args, common, references=False)
+            method_jobs += ladder_jobs(name, data_args, common, references=False, after=after)
     method_jobs = [job for job in (pending_run(j, args.fresh) for j in method_jobs) if job is not None]
-    # longest first, so the pool finishes together
-    method_jobs.sort(key=lambda j: 0 if any(k in j[0] for k in ("selftune", "monodepth2", "sparse", "ladder D"))
-                     else 1)
     return [synth, prepare, method_jobs]
 
 
@@ -170,39 +187,53 @@ def _missing_release() -> list[str]:
     return missing
 
 
-def _pretrain_missing(missing: list[str], out) -> list[tuple[str, list[str]]]:
+def _pretrain_missing(missing: list[str], out) -> list[Job]:
+    from depthbench.cli.jobs import Job
     from depthbench.methods.pretrain_teacher import default_cache_dir
 
     cache = default_cache_dir() / "pretrained"
-    return [(f"pretrain {name}", ["run", "pretrain-teacher", "--preset", f"release-{name}", "--run-dir",
-                                  str(out / "pretrain" / name), "--no-progress", "--set", f"export={cache / name}.pt"])
+    return [Job(f"pretrain {name}", ("run", "pretrain-teacher", "--preset", f"release-{name}", "--run-dir",
+                                     str(out / "pretrain" / name), "--no-progress", "--set",
+                                     f"export={cache / name}.pt"), cost=3600.0)
             for name in missing]
 
 
 def run(args: argparse.Namespace) -> int:
+    import dataclasses
+    import os
     import time
     from pathlib import Path
 
-    from depthbench.cli.jobs import run_stage
+    from depthbench.cli.jobs import run_jobs
 
     out = Path(args.out)
     start = time.perf_counter()
-    stages = _jobs(args, out)
-    timings = {}
-    missing = [] if args.data_only else _missing_release()
-    if missing:
-        print(f"no release checkpoint for {', '.join(missing)}: pretraining (this takes long; 'make teacher' "
-              "regenerates the committed ones)")
-        timings["pretrain"] = run_stage("pretrain", _pretrain_missing(missing, out), args.jobs)
-    for label, jobs in zip(("synth", "prepare", "methods"), stages):
-        if label == "methods" and args.data_only:
-            break
-        if jobs:
-            timings[label] = run_stage(label, jobs, args.jobs)
-        else:
-            print(f"[{label}] already done in {out} (--fresh redoes it)")
+    synth, prepare, methods = _jobs(args, out)
     if args.data_only:
-        print("demo data ready: " + ", ".join(f"{k} {v / 60:.1f} min" for k, v in timings.items()))
+        methods = []
+    pretrain = _pretrain_missing(_missing_release(), out) if methods else []
+    if pretrain:
+        print(f"no release checkpoint for {', '.join(j.label.split()[-1] for j in pretrain)}: pretraining (this "
+              "takes long; 'make teacher' regenerates the committed ones)")
+        methods = [dataclasses.replace(j, after=(*j.after, *(p.label for p in pretrain))) for j in methods]
+    stages = {"pretrain": pretrain, "synth": synth, "prepare": prepare, "methods": methods}
+    for label, jobs in stages.items():
+        if jobs:
+            print(f"[{label}] {len(jobs)} job(s)")
+        elif label != "pretrain" and not (label == "methods" and args.data_only):
+            print(f"[{label}] already done in {out} (--fresh redoes it)")
+    jobs = [j for stage in stages.values() for j in stage]
+    t0 = time.perf_counter()
+    seconds = run_jobs(jobs, args.jobs, log_dir=out / "logs") if jobs else {}
+    wall = time.perf_counter() - t0
+    busy = {label: sum(seconds[j.label] for j in stage) for label, stage in stages.items() if stage}
+    timings = ", ".join(f"{k} {v / 60:.1f}" for k, v in busy.items())
+    if jobs:
+        print(f"demo jobs: {wall / 60:.1f} min on {args.jobs} slot(s), {sum(busy.values()) / 60:.1f} job-minutes "
+              f"({timings}; {100 * sum(busy.values()) / max(wall * args.jobs, 1e-9):.0f} % of the slots busy); "
+              f"logs in {out / 'logs'}/")
+    if args.data_only:
+        print(f"demo data ready in {(time.perf_counter() - start) / 60:.1f} min")
         return 0
     from depthbench.cli.main import main as cli_main
 
@@ -210,9 +241,7 @@ def run(args: argparse.Namespace) -> int:
     leaderboards = report[report.index("--out") + 1]
     t0 = time.perf_counter()
     code = cli_main(report)
-    timings["report"] = time.perf_counter() - t0
     total = time.perf_counter() - start
-    print("demo timings: " + ", ".join(f"{k} {v / 60:.1f} min" for k, v in timings.items()))
-    print(f"demo total: {total / 60:.1f} min on {__import__('os').cpu_count()} cores; tables and figures in "
-          f"{leaderboards}/")
+    print(f"demo total: {total / 60:.1f} min on {os.cpu_count()} cores (report {(time.perf_counter() - t0) / 60:.1f} "
+          f"min); tables and figures in {leaderboards}/")
     return code

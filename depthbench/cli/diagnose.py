@@ -36,7 +36,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
-    from depthbench.cli.jobs import ladder_jobs, pending_run, run_stage
+    from depthbench.cli.jobs import ladder_jobs, pending_run, run_jobs
     from depthbench.core.errors import InputError
     from depthbench.core.runs import read_runs
     from depthbench.report.tables import group_runs, ladder_table, render_markdown
@@ -47,10 +47,11 @@ def run(args: argparse.Namespace) -> int:
     common = ["--preset", args.preset, "--runs", args.runs, "--no-progress"]
     rungs = [r.strip() for r in args.rungs.split(",") if r.strip()] if args.rungs else None
     jobs = ladder_jobs(args.dataset, data_args, common, rungs=rungs, references=not args.no_references)
-    labels = {tuple(argv): label for label, argv in jobs}
+    labels = {job.argv: job.label for job in jobs}
     todo = [j for j in (pending_run(j, args.fresh) for j in jobs) if j is not None]
     if todo:
-        run_stage("ladder", todo, args.jobs)
+        print(f"[ladder] {len(todo)} job(s)")
+        run_jobs(todo, args.jobs)
     else:
         print(f"every run of the ladder is complete in {args.runs} (--fresh redoes them)")
     from depthbench.cli.main import build_parser

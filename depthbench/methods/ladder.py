@@ -100,7 +100,7 @@ def photometric_scale_limit(test_paths: list[Path], size: tuple[int, int] | None
     """
     from depthbench.datasets.format import Sequence
     from depthbench.datasets.loader import SnippetDataset
-    from depthbench.methods.selfsup import photometric_terms, relative_poses
+    from depthbench.methods.selfsup import photometric_reference, photometric_terms, relative_poses
 
     scales = np.array(LIMIT_SCALES)
     totals = np.zeros(len(scales))
@@ -122,9 +122,10 @@ def photometric_scale_limit(test_paths: list[Path], size: tuple[int, int] | None
             T = relative_poses(torch.stack([it["T_world_cam"] for it in items]), 1)
             gt = torch.stack([it["depth_m"] for it in items])
             grey = all(bool(it.get("grey", False)) for it in items)
+            reference = photometric_reference(images, 1, alpha=alpha, grey=grey)  # the same for every scale
             for j, s in enumerate(scales):
                 loss = photometric_terms(images, 1, gt * float(s), T, K, alpha=alpha, grey=grey,
-                                         every_pixel=every_pixel).loss
+                                         every_pixel=every_pixel, reference=reference).loss
                 totals[j] += float(loss) * len(items)
             count += len(items)
     losses = totals / max(count, 1)

@@ -23,6 +23,8 @@ from depthbench.core.errors import ShapeError, check_shape
 __all__ = [
     "disp_to_depth",
     "ssim_loss_map",
+    "ssim_target_stats",
+    "identity_error",
     "photometric_error",
     "min_reprojection_loss",
     "ReprojectionResult",
@@ -71,21 +73,39 @@ def _box3(x: Tensor) -> Tensor:
     return (rows[..., :-2] + rows[..., 1:-1] + rows[..., 2:]) / 9.0
 
 
-def ssim_loss_map(x: Tensor, y: Tensor) -> Tensor:
+def ssim_target_stats(y: Tensor) -> tuple[Tensor, Tensor]:
+    """The target's share of :func:`ssim_loss_map`: its 3 x 3 local means of ``y`` and ``y²``
+    (after reflection padding), computed once when one target is compared with several images.
+
+    Args:
+        y: (B, C, H, W) float image in [0, 1].
+    Returns:
+        ``(mu_y, mean_yy)``, each (B, C, H, W).
+    """
+    C = y.shape[1]
+    stack = F.pad(torch.cat([y, y * y], dim=1), (1, 1, 1, 1), mode="reflect")
+    mu_y, yy = _box3(stack).split(C, dim=1)
+    return mu_y, yy
+
+
+def ssim_loss_map(x: Tensor, y: Tensor, y_stats: tuple[Tensor, Tensor] | None = None) -> Tensor:
     """(1 - SSIM) / 2 per pixel and channel, clamped to [0, 1].
 
     3 x 3 average pooling after reflection padding, C1 = 0.01², C2 = 0.03² (images in [0, 1]).
 
     Args:
         x, y: (B, C, H, W) float images in [0, 1].
+        y_stats: :func:`ssim_target_stats` of ``y`` if already computed (the same numbers).
     Returns:
         (B, C, H, W).
     """
     c1, c2 = 0.01**2, 0.03**2
     C = x.shape[1]
-    # the five local means in one pooling call (the pooling dominates the cost of the loss)
-    stack = F.pad(torch.cat([x, y, x * x, y * y, x * y], dim=1), (1, 1, 1, 1), mode="reflect")
-    mu_x, mu_y, xx, yy, xy = _box3(stack).split(C, dim=1)
+    mu_y, yy = ssim_target_stats(y) if y_stats is None else y_stats
+    # the local means of x in one pooling call (the pooling dominates the cost of the loss); every
+    # output pixel is the same sum of the same nine values whichever channels are stacked
+    stack = F.pad(torch.cat([x, x * x, x * y], dim=1), (1, 1, 1, 1), mode="reflect")
+    mu_x, xx, xy = _box3(stack).split(C, dim=1)
     sigma_x = xx - mu_x * mu_x
     sigma_y = yy - mu_y * mu_y
     sigma_xy = xy - mu_x * mu_y
@@ -94,19 +114,39 @@ def ssim_loss_map(x: Tensor, y: Tensor) -> Tensor:
     return torch.clamp((1 - num / den) / 2, 0, 1)
 
 
-def photometric_error(pred: Tensor, target: Tensor, alpha: float = 0.85) -> Tensor:
+def photometric_error(pred: Tensor, target: Tensor, alpha: float = 0.85,
+                      target_stats: tuple[Tensor, Tensor] | None = None) -> Tensor:
     """alpha · SSIM loss + (1 - alpha) · L1, averaged over channels.
 
     Args:
         pred, target: (B, C, H, W) float images in [0, 1].
+        target_stats: :func:`ssim_target_stats` of ``target`` if already computed.
     Returns:
         (B, 1, H, W) per-pixel error.
     """
     s = check_shape("target", target, ["B", "C", "H", "W"])
     check_shape("pred", pred, [s["B"], s["C"], s["H"], s["W"]])
     l1 = (pred - target).abs().mean(1, keepdim=True)
-    ssim = ssim_loss_map(pred, target).mean(1, keepdim=True)
+    ssim = ssim_loss_map(pred, target, target_stats).mean(1, keepdim=True)
     return alpha * ssim + (1 - alpha) * l1
+
+
+def identity_error(target: Tensor, sources: list[Tensor], alpha: float = 0.85,
+                   target_stats: tuple[Tensor, Tensor] | None = None) -> Tensor:
+    """monodepth2's identity reprojection error: the least :func:`photometric_error` of the
+    un-warped sources (it does not depend on depth: one computation serves every depth tried).
+
+    Args:
+        target: (B, C, H, W) target image in [0, 1].
+        sources: S tensors (B, C, H, W), the source images.
+        target_stats: :func:`ssim_target_stats` of ``target`` if already computed.
+    Returns:
+        (B, 1, H, W).
+    """
+    if target_stats is None:
+        target_stats = ssim_target_stats(target)
+    errors = torch.cat([photometric_error(s, target, alpha, target_stats) for s in sources], dim=1)
+    return errors.min(dim=1, keepdim=True).values
 
 
 class ReprojectionResult:
@@ -132,6 +172,8 @@ def min_reprojection_loss(
     *,
     alpha: float = 0.85,
     every_pixel: bool = False,
+    target_stats: tuple[Tensor, Tensor] | None = None,
+    identity: Tensor | None = None,
 ) -> ReprojectionResult:
     """monodepth2's per-pixel minimum reprojection with auto-masking.
 
@@ -149,20 +191,26 @@ def min_reprojection_loss(
         sources: S tensors (B, C, H, W) un-warped source images for auto-masking, or None to
             disable it.
         every_pixel: average over every pixel, unexplained ones at their identity error (above).
+        target_stats: :func:`ssim_target_stats` of ``target`` if already computed.
+        identity: (B, 1, H, W) :func:`identity_error` of ``sources`` if already computed (used
+            only with ``sources``).
     Returns:
         :class:`ReprojectionResult`.
     """
     if len(warped) == 0 or len(warped) != len(valid):
         raise ShapeError(f"min_reprojection_loss: {len(warped)} warped images and {len(valid)} masks")
+    if target_stats is None:
+        target_stats = ssim_target_stats(target)
     inf = torch.tensor(float("inf"), dtype=target.dtype, device=target.device)
-    errors = [torch.where(v, photometric_error(w, target, alpha), inf) for w, v in zip(warped, valid)]
+    errors = [torch.where(v, photometric_error(w, target, alpha, target_stats), inf) for w, v in zip(warped, valid)]
     stacked = torch.cat(errors, dim=1)
     error, best = stacked.min(dim=1, keepdim=True)
     used = torch.isfinite(error)
     automask = torch.ones_like(used)
     if sources is not None:
-        identity = torch.cat([photometric_error(s, target, alpha) for s in sources], dim=1)
-        identity = identity.min(dim=1, keepdim=True).values + AUTOMASK_TIE_BREAK
+        if identity is None:
+            identity = identity_error(target, sources, alpha, target_stats)
+        identity = identity + AUTOMASK_TIE_BREAK
         automask = error < identity
         used = used & automask
     safe = torch.where(used, error, torch.zeros_like(error))

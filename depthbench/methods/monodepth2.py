@@ -20,7 +20,13 @@ import torch.nn.functional as F
 from depthbench.methods.base import Method
 from depthbench.methods.data import DataConfig, training_set
 from depthbench.methods.losses import disp_to_depth, edge_aware_smoothness
-from depthbench.methods.selfsup import is_grey, photometric_terms, relative_poses, resize_images
+from depthbench.methods.selfsup import (
+    is_grey,
+    photometric_reference,
+    photometric_terms,
+    relative_poses,
+    resize_images,
+)
 from depthbench.methods.training import LoopConfig, NetworkTask
 
 __all__ = ["Monodepth2", "Monodepth2Config"]
@@ -65,11 +71,16 @@ class _Monodepth2Task(NetworkTask):
         net = self.nets["network"]
         disps = net(target, multiscale=True)
         photo, smooth = [], []
+        # every scale is compared at full resolution: the target's SSIM statistics and the identity
+        # error are the same for all of them
+        reference = photometric_reference(images, self.ref, automask=cfg.automask, alpha=cfg.alpha,
+                                          grey=is_grey(batch))
         for s, disp in enumerate(disps[: cfg.scales]):
             up = F.interpolate(disp, size=(H, W), mode="bilinear", align_corners=False)
             _, depth = disp_to_depth(up, cfg.min_depth_m, cfg.max_depth_m)
             photo.append(photometric_terms(images, self.ref, depth, T_src_tgt, batch["K"], automask=cfg.automask,
-                                           alpha=cfg.alpha, grey=is_grey(batch), every_pixel=cfg.every_pixel).loss)
+                                           alpha=cfg.alpha, grey=is_grey(batch), every_pixel=cfg.every_pixel,
+                                           reference=reference).loss)
             smooth.append(edge_aware_smoothness(disp, resize_images(target, tuple(disp.shape[-2:]))) / 2**s)
         out = {"photo": torch.stack(photo).mean(), "smooth": torch.stack(smooth).mean()}
         out["loss"] = out["photo"] + cfg.w_sm * out["smooth"]

@@ -12,6 +12,7 @@
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from pathlib import Path
 
 import torch
@@ -20,7 +21,13 @@ from torch import Tensor, nn
 
 from depthbench.core.errors import ConfigError, InputError
 from depthbench.geometry.transforms import inverse_warp, invert_pose, warp_depth
-from depthbench.methods.losses import ReprojectionResult, min_reprojection_loss, scale_consistency_loss
+from depthbench.methods.losses import (
+    ReprojectionResult,
+    identity_error,
+    min_reprojection_loss,
+    scale_consistency_loss,
+    ssim_target_stats,
+)
 from depthbench.methods.networks.official import OFFICIAL_PREFIX, official_checkpoint, official_for_filename
 
 __all__ = [
@@ -33,6 +40,8 @@ __all__ = [
     "MetricHead",
     "relative_poses",
     "photometric_terms",
+    "photometric_reference",
+    "PhotometricReference",
     "consistency_term",
     "resize_images",
     "resolve_checkpoint",
@@ -367,9 +376,40 @@ def relative_poses(T_world_cam: Tensor, ref: int) -> list[Tensor]:
     return [invert_pose(T_world_cam[:, j]) @ tgt for j in range(T_world_cam.shape[1]) if j != ref]
 
 
+@dataclass(frozen=True)
+class PhotometricReference:
+    """What :func:`photometric_terms` computes from the images alone (not from depth), kept
+    when one snippet is scored with many depths (the head's grid search, the photometric limit).
+
+    Attributes:
+        target_stats: :func:`~depthbench.methods.losses.ssim_target_stats` of the target frame.
+        identity: (B, 1, H, W) :func:`~depthbench.methods.losses.identity_error` of the sources,
+            None without auto-masking.
+    """
+
+    target_stats: tuple[Tensor, Tensor]
+    identity: Tensor | None
+
+
+def _snippet_frames(images: Tensor, ref: int, grey: bool) -> tuple[Tensor, list[Tensor]]:
+    if grey:
+        images = images[:, :, :1]  # grey replicated to RGB: one channel carries all of it
+    return images[:, ref], [images[:, j] for j in range(images.shape[1]) if j != ref]
+
+
+@torch.no_grad()
+def photometric_reference(images: Tensor, ref: int, *, automask: bool = True, alpha: float = 0.85,
+                          grey: bool = False) -> PhotometricReference:
+    """The depth-independent part of :func:`photometric_terms` for these images (same arguments)."""
+    target, sources = _snippet_frames(images, ref, grey)
+    stats = ssim_target_stats(target)
+    return PhotometricReference(stats, identity_error(target, sources, alpha, stats) if automask else None)
+
+
 def photometric_terms(images: Tensor, ref: int, depth_t: Tensor, T_src_tgt: list[Tensor], K: Tensor, *,
                       automask: bool = True, alpha: float = 0.85, grey: bool = False,
-                      every_pixel: bool = False) -> ReprojectionResult:
+                      every_pixel: bool = False, reference: PhotometricReference | None = None
+                      ) -> ReprojectionResult:
     """Minimum reprojection error of the target over its source frames (monodepth2's L_photo).
 
     Args:
@@ -382,18 +422,20 @@ def photometric_terms(images: Tensor, ref: int, depth_t: Tensor, T_src_tgt: list
             the error is computed on one of them, the same value three times faster.
         every_pixel: monodepth2's mean over every pixel (see
             :func:`~depthbench.methods.losses.min_reprojection_loss`).
+        reference: :func:`photometric_reference` of the same images and options, if computed
+            (the same result, without recomputing the target's SSIM statistics and the identity
+            error).
     """
-    if grey:
-        images = images[:, :, :1]  # grey replicated to RGB: one channel carries all of it
-    target = images[:, ref]
-    sources = [images[:, j] for j in range(images.shape[1]) if j != ref]
+    target, sources = _snippet_frames(images, ref, grey)
     warped, valid = [], []
     for src, T in zip(sources, T_src_tgt):
         w, v, _ = inverse_warp(src, depth_t, T, K)
         warped.append(w)
         valid.append(v)
     return min_reprojection_loss(target, warped, valid, sources if automask else None, alpha=alpha,
-                                 every_pixel=every_pixel)
+                                 every_pixel=every_pixel,
+                                 target_stats=None if reference is None else reference.target_stats,
+                                 identity=None if reference is None else reference.identity)
 
 
 def consistency_term(depth_t: Tensor, depth_sources: list[Tensor], T_src_tgt: list[Tensor], K: Tensor,

@@ -44,6 +44,7 @@ from depthbench.methods.selfsup import (
     is_grey,
     load_network,
     needs_gt_depth,
+    photometric_reference,
     photometric_terms,
     relative_inverse,
     relative_poses,
@@ -321,12 +322,15 @@ def _search_head(task: _SelfTuneTask, train, cfg: SelfTuneConfig, device) -> dic
             s = task.student_inverse(images[:, task.ref], (H, W), grad=False, gt_depth_m=batch.get("depth_m"))
             batch["d_tilde"] = head.normalise(s)
             batch["T_src_tgt"] = relative_poses(batch["T_world_cam"], task.ref)
+            # what does not depend on depth is computed once for all the grid's points
+            batch["photo_ref"] = photometric_reference(images, task.ref, automask=lw.automask, alpha=lw.alpha,
+                                                       grey=is_grey(batch))
             batches.append(batch)
 
     def photometric(batch, depth_m):
         return photometric_terms(batch["images"], task.ref, depth_m, batch["T_src_tgt"], batch["K"],
                                  automask=lw.automask, alpha=lw.alpha, grey=is_grey(batch),
-                                 every_pixel=lw.every_pixel).loss
+                                 every_pixel=lw.every_pixel, reference=batch["photo_ref"]).loss
 
     return search_head_affine(head, batches, photometric)
 

@@ -452,20 +452,22 @@ def depth_bin_sums(pred: torch.Tensor, gt: torch.Tensor, protocol: EvalProtocol,
         lo, hi = protocol.pred_range_m
         p = p.clamp(lo, hi)
     v = _valid(g, protocol)
-    gv = g[v].double()
-    pv = p[v].double()
     k = edges.numel() - 1
+    gv = g.double()
+    pv = p.double()
+    # every pixel that counts nowhere (invalid, or outside every bin) goes to an extra last bin
+    # that is dropped: the other bins add the same values in the same order as over the valid
+    # pixels alone, without gathering them first
     b = torch.bucketize(gv, edges, right=True) - 1
-    keep = (b >= 0) & (b < k)
-    b, gv, pv = b[keep], gv[keep], pv[keep]
+    b = torch.where(v & (b >= 0) & (b < k), b, k)
     d = gv - pv
     th = torch.maximum(gv / pv, pv / gv)
 
     def total(w):
-        return torch.bincount(b, weights=w, minlength=k).double()
+        return torch.bincount(b.flatten(), weights=w.flatten(), minlength=k + 1)[:k].double()
 
     return {
-        "n": total(torch.ones_like(gv)),
+        "n": torch.bincount(b.flatten(), minlength=k + 1)[:k].double(),
         "abs_rel": total(d.abs() / gv),
         "sq_rel": total(d * d / gv),
         "sq": total(d * d),

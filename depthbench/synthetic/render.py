@@ -20,7 +20,7 @@ import numpy as np
 
 from depthbench.core.errors import ShapeError
 
-__all__ = ["render_view", "exposure_gain", "shade"]
+__all__ = ["render_view", "render_depth", "exposure_gain", "shade"]
 
 
 
@@ -85,16 +85,32 @@ def shade(world, buf, K, params) -> np.ndarray:
     return out.reshape(H, W, 3)
 
 
-def render_view(world, T_world_cam, K, width, height, *, tau, params, rng, moving, exposure_seed):
-    """Render one view; see :class:`depthbench.synthetic.sequence.Render` for the result."""
-    from depthbench.synthetic.sequence import Render
-
+def _checked_view(K, width, height) -> tuple[np.ndarray, int, int]:
     K = np.asarray(K, np.float64)
     if K.shape != (3, 3):
         raise ShapeError(f"K: expected shape (3, 3), got {K.shape}")
     W, H = int(width), int(height)
     if W < 2 or H < 2:
         raise ShapeError(f"render size must be at least 2 x 2, got {W} x {H}")
+    return K, W, H
+
+
+def _depth_image(buf) -> np.ndarray:
+    return np.where(np.isfinite(buf.depth_m), buf.depth_m, 0.0).astype(np.float32)
+
+
+def render_depth(world, T_world_cam, K, width, height, *, tau, moving) -> np.ndarray:
+    """(H, W) float32 z-depth in metres of one view, 0 where no surface: the ``depth_m`` that
+    :func:`render_view` gives for the same view, without shading the image."""
+    K, W, H = _checked_view(K, width, height)
+    return _depth_image(world.raycast(T_world_cam, K, W, H, moving=moving, tau=tau))
+
+
+def render_view(world, T_world_cam, K, width, height, *, tau, params, rng, moving, exposure_seed):
+    """Render one view; see :class:`depthbench.synthetic.sequence.Render` for the result."""
+    from depthbench.synthetic.sequence import Render
+
+    K, W, H = _checked_view(K, width, height)
     buf = world.raycast(T_world_cam, K, W, H, moving=moving, tau=tau)
     radiance = shade(world, buf, K, params)
     gain = exposure_gain(tau, params, exposure_seed) * world.exposure
@@ -116,8 +132,7 @@ def render_view(world, T_world_cam, K, width, height, *, tau, params, rng, movin
         img = img + np.sqrt(var) * rng.standard_normal(img.shape, dtype=np.float32)
     img = np.clip(img, 0.0, 1.0) ** np.float32(1.0 / params.gamma)
     image = np.round(img * 255.0).astype(np.uint8)
-    depth = np.where(np.isfinite(buf.depth_m), buf.depth_m, 0.0).astype(np.float32)
-    return Render(image=image, depth_m=depth, T_world_cam=np.asarray(T_world_cam, np.float64).copy(),
+    return Render(image=image, depth_m=_depth_image(buf), T_world_cam=np.asarray(T_world_cam, np.float64).copy(),
                   moving_mask=buf.moving.copy(), gain=float(gain))
 
 

@@ -480,14 +480,26 @@ class SyntheticSequence:
             noise: False skips sensor noise (exposure changes, blur and vignetting remain).
         Deterministic in (spec, i, camera): any order, any process.
         """
+        T_world_cam = self._T_world_cam(i, T_body_cam)
+        return self.render_pose(T_world_cam, K, width, height, int(self.t_ns[int(i)]), noise=noise,
+                                frame_seed=int(i))
+
+    def render_depth(self, i: int, K: np.ndarray, width: int, height: int, T_body_cam: np.ndarray) -> np.ndarray:
+        """(H, W) float32 z-depth in metres of camera frame ``i``, 0 where no surface: the
+        ``depth_m`` of :meth:`render` (same arguments), without shading the image."""
+        from depthbench.synthetic import render
+
+        T_world_cam = self._T_world_cam(i, T_body_cam)
+        tau = float(self._tau(np.array([int(self.t_ns[int(i)])]))[0])
+        return render.render_depth(self.world, T_world_cam, K, width, height, tau=tau, moving=self._moving)
+
+    def _T_world_cam(self, i: int, T_body_cam: np.ndarray) -> np.ndarray:
         if not (0 <= int(i) < self.num_frames):
             raise ConfigError(f"render: frame {i} out of range [0, {self.num_frames})")
         T_body_cam = np.asarray(T_body_cam, dtype=np.float64)
         if T_body_cam.shape != (4, 4):
             raise ShapeError(f"T_body_cam: expected shape (4, 4), got {T_body_cam.shape}")
-        T_world_cam = self.T_world_body[int(i)] @ T_body_cam
-        return self.render_pose(T_world_cam, K, width, height, int(self.t_ns[int(i)]), noise=noise,
-                                frame_seed=int(i))
+        return self.T_world_body[int(i)] @ T_body_cam
 
     def render_pose(self, T_world_cam: np.ndarray, K: np.ndarray, width: int, height: int, t_ns: int, *,
                     noise: bool = True, frame_seed: int = 0) -> Render:

@@ -18,8 +18,10 @@ def test_demo_reuses_done_work_and_restarts_interrupted_runs(tmp_path, small_seq
     out = tmp_path / "demo"
     args, (synth, prepare, methods) = _plan(out)
     assert args.leaderboards is None  # the report goes to OUT/leaderboards, never the committed folder
-    assert [j[0] for j in synth] == ["synth euroc-asl"] and [j[0] for j in prepare] == ["prepare euroc"]
-    labels = sorted(j[0] for j in methods)
+    assert [j.label for j in synth] == [f"synth euroc-asl {s}" for s in ("V1_01_easy", "V1_02_medium", "V2_01_easy")]
+    assert [j.label for j in prepare] == ["prepare euroc"] and prepare[0].after == tuple(j.label for j in synth)
+    assert all(j.after == ("prepare euroc",) for j in methods)  # each run waits for its data only
+    labels = sorted(j.label for j in methods)
     assert labels == ["monodepth2 euroc", "selftune full euroc", "selftune no-lc euroc", "selftune photo-only euroc",
                       "selftune scratch euroc", "teacher-median euroc", "vi-depth-ga euroc"]
     runs = out / "runs"
@@ -33,21 +35,21 @@ def test_demo_reuses_done_work_and_restarts_interrupted_runs(tmp_path, small_seq
         vins = seq.sparse_source("vio-sim")
     add_sources(done, sparse={"vins": vins})
     _, (_, prepare, methods) = _plan(out)
-    by_label = dict(methods)
+    by_label = {j.label: list(j.argv) for j in methods}
     assert "selftune full euroc" not in by_label  # complete: not redone
     assert by_label["monodepth2 euroc"][-1] == "--force"  # interrupted: started over
     assert "--force" not in by_label["teacher-median euroc"]
-    (argv,) = [j[1] for j in prepare]  # prepare never overwrites: only the missing sequences
+    (argv,) = [list(j.argv) for j in prepare]  # prepare never overwrites: only the missing sequences
     assert argv[argv.index("--sequences") + 1:argv.index("--poses")] == ["V1_02_medium", "V2_01_easy"]
     assert argv[-1] != "--force"
     shutil.copy(small_sequence, out / "data" / "euroc" / "V1_02_medium.h5")  # converted without the VINS points
     _, (_, prepare, _) = _plan(out)
-    (argv,) = [j[1] for j in prepare]  # replaced on purpose, with its sparse source
+    (argv,) = [list(j.argv) for j in prepare]  # replaced on purpose, with its sparse source
     assert argv[argv.index("--sequences") + 1:argv.index("--poses")] == ["V1_02_medium", "V2_01_easy"]
     assert argv[-1] == "--force"
     _, (_, prepare, methods) = _plan(out, "--fresh")
-    assert len(methods) == 7 and all(j[1][-1] == "--force" for j in methods)
-    assert prepare[0][1][-1] == "--force"
+    assert len(methods) == 7 and all(j.argv[-1] == "--force" for j in methods)
+    assert prepare[0].argv[-1] == "--force"
 
 
 def test_demo_reports_into_its_own_folder(tmp_path):

@@ -7,13 +7,14 @@ import argparse
 from depthbench.cli import demo
 
 
-def _plan(tmp_path):
-    return demo._jobs(argparse.Namespace(frames=None, quick=False, fresh=False), tmp_path)
+def _plan(tmp_path, quick=False):
+    return [{j.label: list(j.argv) for j in stage}
+            for stage in demo._jobs(argparse.Namespace(frames=None, quick=quick, fresh=False), tmp_path)]
 
 
 def test_prepare_imports_vins_trajectory_and_points(tmp_path):
     _, prepare, _ = _plan(tmp_path)
-    jobs = dict(prepare)
+    jobs = prepare
     for name in ("euroc", "openloris"):
         argv = jobs[f"prepare {name}"]
         poses = argv[argv.index("--poses") + 1]
@@ -26,13 +27,13 @@ def test_prepare_imports_vins_trajectory_and_points(tmp_path):
 
 def test_sparse_baselines_run_on_every_dataset_with_their_source(tmp_path):
     _, _, methods = _plan(tmp_path)
-    jobs = dict(methods)
+    jobs = methods
     for name, source in (("euroc", "vins"), ("openloris", "vins"), ("scannet", "gt-sample-100")):
         for method in ("vi-depth-ga", "sparse-completion"):
             argv = jobs[f"{method} {name}"]
             assert argv[:2] == ["run", method] and f"data.sparse_source={source}" in argv
     assert not any("data.sparse_source" in a for a in jobs["monodepth2 euroc"])
-    quick = dict(demo._jobs(argparse.Namespace(frames=None, quick=True, fresh=False), tmp_path)[2])
+    quick = _plan(tmp_path, quick=True)[2]
     assert "vi-depth-ga euroc" in quick and "sparse-completion euroc" not in quick
 
 
@@ -49,15 +50,15 @@ def test_the_demo_runs_the_ladder_on_every_dataset_and_diagnose_names_bad_rungs(
     from depthbench.core.errors import ConfigError
     from depthbench.methods.ladder import RUNGS
 
-    jobs = dict(_plan(tmp_path)[2])
+    jobs = _plan(tmp_path)[2]
     for name in ("euroc", "openloris", "scannet"):
         for rung, (ablation, _, _) in RUNGS.items():
             argv = jobs[f"ladder {rung} {name}"]
             assert argv[:4] == ["run", "selftune", "--ablation", ablation] and "cpu" in argv
     assert jobs["ladder A scannet"].count("data.pose_source=gt") == 1  # ScanNet has no VIO
-    quick = dict(demo._jobs(argparse.Namespace(frames=None, quick=True, fresh=False), tmp_path)[2])
+    quick = _plan(tmp_path, quick=True)[2]
     assert not any(label.startswith("ladder") for label in quick)
-    refs = [label for label, _ in ladder_jobs("euroc", ["--dataset", "euroc"], [], rungs=["A"])]
+    refs = [job.label for job in ladder_jobs("euroc", ["--dataset", "euroc"], [], rungs=["A"])]
     assert refs == ["ladder A euroc", "selftune full euroc", "monodepth2 euroc"]
     with pytest.raises(ConfigError, match="unknown ladder rung"):
         ladder_jobs("euroc", [], [], rungs=["E"])

@@ -223,3 +223,32 @@ def test_loop_skips_non_finite_batches_and_fails_when_they_persist(tmp_path):
     assert out["skipped_non_finite"] == 1 and out["steps"] == 40
     with pytest.raises(FloatingPointError, match="non-finite loss or gradient"):
         fit(Task(set(range(5, 40))), data, LoopConfig(epochs=1, batch_size=1), tmp_path / "b", progress=False)
+
+
+def test_reused_target_statistics_and_identity_error_give_the_same_bits():
+    # what the grid search, the photometric limit and Monodepth2's scales reuse must not change a bit
+    from depthbench.methods.losses import identity_error, ssim_loss_map, ssim_target_stats
+    from depthbench.methods.selfsup import photometric_reference, photometric_terms
+
+    x, y = rand(2, 3, 12, 16, seed=3).float(), rand(2, 3, 12, 16, seed=4).float()
+    stats = ssim_target_stats(y)
+    assert torch.equal(ssim_loss_map(x, y, stats), ssim_loss_map(x, y))
+    # the stacked five-channel pooling of the textbook form, per channel the same sums
+    pad = torch.nn.functional.pad(torch.cat([x, y, x * x, y * y, x * y], 1), (1, 1, 1, 1), mode="reflect")
+    mu_x, mu_y, xx, yy, xy = torch.nn.functional.avg_pool2d(pad, 3, 1).split(3, 1)
+    assert torch.allclose(stats[0], mu_y, atol=1e-6) and torch.allclose(stats[1], yy, atol=1e-6)
+    sources = [rand(2, 3, 12, 16, seed=s).float() for s in (5, 6)]
+    expected = torch.minimum(photometric_error(sources[0], y), photometric_error(sources[1], y))
+    assert torch.equal(identity_error(y, sources), expected)
+    images = torch.stack([sources[0], y, sources[1]], 1)  # (B, S, C, H, W), target in the middle
+    K = torch.tensor([[12.0, 0, 7.5], [0, 12.0, 5.5], [0, 0, 1]]).expand(2, 3, 3)
+    T = [torch.eye(4).expand(2, 4, 4).clone() for _ in range(2)]
+    T[0][:, 0, 3], T[1][:, 0, 3] = 0.05, -0.05
+    depth = 1.0 + rand(2, 1, 12, 16, seed=7).float()
+    for every_pixel in (False, True):
+        plain = photometric_terms(images, 1, depth, T, K, every_pixel=every_pixel)
+        ref = photometric_reference(images, 1)
+        reused = photometric_terms(images, 1, depth, T, K, every_pixel=every_pixel, reference=ref)
+        assert torch.equal(plain.loss, reused.loss) and torch.equal(plain.error, reused.error)
+        assert torch.equal(plain.automask, reused.automask)
+    assert photometric_reference(images, 1, automask=False).identity is None

@@ -95,3 +95,26 @@ def test_depth_bins_pool_pixels():
     assert sums["n"].tolist() == [1.0, 2.0]  # 9 m is outside every bin
     assert sums["abs_rel"].tolist() == pytest.approx([1.0, 0.5], abs=1e-12)
     assert sums["c1"].tolist() == [0.0, 1.0]
+
+
+def test_depth_bins_drop_invalid_and_out_of_bin_pixels_exactly():
+    # invalid GT (0, NaN, negative) and GT outside every bin count nowhere; the per-bin sums are
+    # those of the kept pixels, added in pixel order
+    from depthbench.metrics import depth_bin_sums
+
+    g = torch.Generator().manual_seed(5)
+    gt = (torch.rand(3, 20, 30, generator=g, dtype=torch.float64) * 12)
+    gt[0, :4] = 0.0
+    gt[1, 3, :5] = float("nan")
+    gt[2, 7, :3] = -1.0
+    pred = gt.nan_to_num(2.0).clamp_min(0.2) * (0.8 + 0.4 * torch.rand(3, 20, 30, generator=g, dtype=torch.float64))
+    edges = [0.5, 2.0, 4.0, 8.0]
+    sums = depth_bin_sums(pred, gt, EvalProtocol(), edges)
+    valid = torch.isfinite(gt) & (gt > EvalProtocol().min_depth_m) & (gt < EvalProtocol().max_depth_m)
+    for k in range(3):
+        keep = valid & (gt >= edges[k]) & (gt < edges[k + 1])
+        gk, pk = gt[keep], pred[keep]
+        assert sums["n"][k].item() == keep.sum().item()
+        assert sums["abs_rel"][k].item() == pytest.approx(((gk - pk).abs() / gk).sum().item(), rel=1e-12)
+        assert sums["sq"][k].item() == pytest.approx(((gk - pk) ** 2).sum().item(), rel=1e-12)
+        assert sums["c1"][k].item() == (torch.maximum(gk / pk, pk / gk) < 1.25).sum().item()

@@ -98,3 +98,20 @@ def test_screen_space_culling_matches_brute_force(monkeypatch):
     np.testing.assert_array_equal(fast.depth_m, slow.depth_m)
     np.testing.assert_array_equal(fast.material, slow.material)
     assert np.isfinite(fast.depth_m).mean() > 0.99
+
+
+def test_depth_only_render_is_the_full_renders_depth():
+    # ScanNet's depth stream and OpenLORIS's raw depth are rendered without shading: same depth
+    from dataclasses import replace
+
+    from depthbench.synthetic.rigs import rig_for
+    from depthbench.synthetic.sequence import SyntheticSequence, sequence_specs
+
+    spec = sequence_specs("scannet", "tiny")[0]
+    seq = SyntheticSequence(replace(spec, duration_s=3 / spec.camera_rate_hz))
+    rig = rig_for("scannet")
+    K = rig.K_at(64, 48)
+    for i in range(seq.num_frames):
+        depth = seq.render_depth(i, K, 64, 48, rig.T_body_cam)
+        full = seq.render(i, K, 64, 48, rig.T_body_cam, noise=False).depth_m
+        assert depth.dtype == np.float32 and np.array_equal(depth, full) and (depth > 0).mean() > 0.5

@@ -249,7 +249,7 @@ class _OpenlorisStreams:
         r = self.sequence.render(i, self.color.K, self.color.width, self.color.height, self.T_base_color, noise=True)
         aligned = sensor_depth_mm(r.depth_m, self.color.fx, self._rng(i, 1))
         half = self.depth.resized(self.depth.width // 2, self.depth.height // 2)
-        d = self.sequence.render(i, half.K, half.width, half.height, self.T_base_depth, noise=False).depth_m
+        d = self.sequence.render_depth(i, half.K, half.width, half.height, self.T_base_depth)
         raw_m = cv2.resize(d, (self.depth.width, self.depth.height), interpolation=cv2.INTER_NEAREST)
         return r.image, aligned, sensor_depth_mm(raw_m, self.depth.fx, self._rng(i, 2))
 

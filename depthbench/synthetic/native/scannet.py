@@ -24,6 +24,7 @@
 
 from __future__ import annotations
 
+import os
 import struct
 import zlib
 from pathlib import Path
@@ -112,10 +113,10 @@ class _ScannetStreams:
         return buf.tobytes()
 
     def depth_mm(self, i: int) -> np.ndarray:
-        r = self.sequence.render(i, self.depth.K, self.depth.width, self.depth.height, self.rig.T_body_cam, noise=False)
+        depth_m = self.sequence.render_depth(i, self.depth.K, self.depth.width, self.depth.height, self.rig.T_body_cam)
         rng = np.random.default_rng([self.seed, i, 3])
         return sensor_depth_mm(
-            r.depth_m, self.depth.fx, rng, baseline_m=0.065, noise_c_per_m=0.0028, min_m=0.4, max_m=8.0
+            depth_m, self.depth.fx, rng, baseline_m=0.065, noise_c_per_m=0.0028, min_m=0.4, max_m=8.0
         )
 
     def imu_records(self) -> tuple[np.ndarray, np.ndarray]:
@@ -220,12 +221,25 @@ def write_scannet_export(sequence, out_dir: Path, *, name: str, show_progress: b
 def write_split_lists(root: Path, names: list[str]) -> None:
     """Write ``root/Tasks/Benchmark/scannetv2_{train,val,test}.txt`` listing ``names`` by split.
 
-    Names already listed there (from an earlier run) are kept, so writing a subset adds to the lists.
+    Names already listed there (from an earlier run) are kept, so writing a subset adds to the lists;
+    concurrent writers are serialised by a lock on the folder.
     """
     folder = Path(root) / "Tasks" / "Benchmark"
     folder.mkdir(parents=True, exist_ok=True)
-    for split in ("train", "val", "test"):
-        path = folder / f"scannetv2_{split}.txt"
-        listed = set(path.read_text().split()) if path.exists() else set()
-        listed |= {n for n in names if split_of(n) == split}
-        write_text_atomic(path, "".join(f"{n}\n" for n in sorted(listed)))
+    # several writers of one root (the demo synthesises each scene in its own process) take turns,
+    # holding a lock on the folder itself (no lock file is left among the lists)
+    fd = os.open(folder, os.O_RDONLY)
+    try:
+        try:
+            import fcntl
+
+            fcntl.flock(fd, fcntl.LOCK_EX)
+        except ImportError:  # no fcntl: one writer at a time is the caller's business
+            pass
+        for split in ("train", "val", "test"):
+            path = folder / f"scannetv2_{split}.txt"
+            listed = set(path.read_text().split()) if path.exists() else set()
+            listed |= {n for n in names if split_of(n) == split}
+            write_text_atomic(path, "".join(f"{n}\n" for n in sorted(listed)))
+    finally:
+        os.close(fd)
