@@ -37,6 +37,7 @@ __all__ = [
     "DELTA_THRESHOLDS",
     "metric_info",
     "depth_metrics",
+    "aligned_batch",
     "align_prediction",
     "masked_median",
     "median_ratios",
@@ -301,8 +302,17 @@ _SUM_INDEX = {k: i for i, k in enumerate(_SUMS)}
 
 
 @torch.no_grad()
+def aligned_batch(pred: torch.Tensor, gt: torch.Tensor, protocol: EvalProtocol, *, scale=None,
+                  pred_inverse: bool = False) -> tuple:
+    """The checked, resized, cropped and aligned batch that :func:`depth_metrics` and
+    :func:`depth_bin_sums` score (arguments as theirs): computed once, passed to both as
+    ``aligned=``, it saves the second resize and the per-frame medians (same numbers)."""
+    _check_inputs(pred, gt)
+    return _align(pred, gt, protocol, scale, pred_inverse)
+
+
 def depth_metrics(pred: torch.Tensor, gt: torch.Tensor, protocol: EvalProtocol, *, scale=None,
-                  pred_inverse: bool = False) -> dict[str, torch.Tensor]:
+                  pred_inverse: bool = False, aligned: tuple | None = None) -> dict[str, torch.Tensor]:
     """Per-frame depth metrics of a batch.
 
     Args:
@@ -315,14 +325,16 @@ def depth_metrics(pred: torch.Tensor, gt: torch.Tensor, protocol: EvalProtocol, 
         scale: optional fixed ratio (float or (B,)) multiplying the prediction instead of the
             protocol's own alignment; this is how ``median-seq`` applies its sequence ratio.
         pred_inverse: the prediction is inverse depth.
+        aligned: :func:`aligned_batch` of the same arguments, if already computed.
     Returns:
         A dict of (B,) tensors on gt's device: every name in :data:`METRIC_NAMES` (float64, NaN
         for a frame without valid GT), ``n_valid`` (int64 pixels counted), ``n_clipped`` (int64:
         valid pixels whose aligned prediction was outside the clip range, or NaN), ``scale`` and ``shift``
         (float64; the applied median ratio, or the lsq-inv fit in inverse depth; 1 and 0 for none).
     """
-    _check_inputs(pred, gt)
-    p, g, frame_scale, scale_out, shift_out = _align(pred, gt, protocol, scale, pred_inverse)
+    if aligned is None:
+        aligned = aligned_batch(pred, gt, protocol, scale=scale, pred_inverse=pred_inverse)
+    p, g, frame_scale, scale_out, shift_out = aligned
     B, rows, width = g.shape
     dtype = torch.promote_types(p.dtype, g.dtype)
     lo, hi = protocol.pred_range_m
@@ -427,19 +439,20 @@ def depth_metrics(pred: torch.Tensor, gt: torch.Tensor, protocol: EvalProtocol, 
 
 @torch.no_grad()
 def depth_bin_sums(pred: torch.Tensor, gt: torch.Tensor, protocol: EvalProtocol, edges_m, *, scale=None,
-                   pred_inverse: bool = False) -> dict[str, torch.Tensor]:
+                   pred_inverse: bool = False, aligned: tuple | None = None) -> dict[str, torch.Tensor]:
     """Error sums per GT-depth bin over all valid pixels of a batch (pooled over pixels).
 
     Args:
-        pred, gt, protocol, scale, pred_inverse: as :func:`depth_metrics`.
+        pred, gt, protocol, scale, pred_inverse, aligned: as :func:`depth_metrics`.
         edges_m: increasing bin edges in metres, K+1 values; a pixel with ``edges[k] <= gt <
             edges[k+1]`` falls in bin k, pixels outside every bin are dropped.
     Returns:
         A dict of (K,) float64 tensors: ``n`` (pixels), ``abs_rel``, ``sq_rel``, ``sq`` (sums of
         |d|/gt, d^2/gt, d^2) and ``c1`` (count with delta < 1.25). Divide by ``n`` for means.
     """
-    _check_inputs(pred, gt)
-    p, g, frame_scale, _, _ = _align(pred, gt, protocol, scale, pred_inverse)
+    if aligned is None:
+        aligned = aligned_batch(pred, gt, protocol, scale=scale, pred_inverse=pred_inverse)
+    p, g, frame_scale, _, _ = aligned
     edges = torch.as_tensor(edges_m, dtype=torch.float64, device=g.device)
     if edges.ndim != 1 or edges.numel() < 2 or not bool((edges[1:] > edges[:-1]).all()):
         raise ShapeError(f"edges_m: expected at least 2 increasing values, got {edges.tolist()}")

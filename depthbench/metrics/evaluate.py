@@ -25,6 +25,7 @@ from depthbench.metrics.depth import (
     EIGEN_METRICS,
     METRIC_NAMES,
     align_prediction,
+    aligned_batch,
     depth_bin_sums,
     depth_metrics,
     median_ratios,
@@ -183,7 +184,9 @@ class Evaluator:
         idx = np.asarray(frames, dtype=np.int64).reshape(-1)
         if idx.size != gt.shape[0]:
             raise ShapeError(f"frames: {idx.size} indices for a batch of {gt.shape[0]} frames")
-        out = depth_metrics(pred, gt, self.protocol, scale=self.scale, pred_inverse=self.pred_inverse)
+        # one alignment (resize, crop, per-frame medians) serves the metrics and the depth bins
+        aligned = aligned_batch(pred, gt, self.protocol, scale=self.scale, pred_inverse=self.pred_inverse)
+        out = depth_metrics(pred, gt, self.protocol, aligned=aligned)
         self._cols["frame"].append(idx)
         self._n_clipped += int(out["n_clipped"].sum())
         for k, v in out.items():
@@ -191,8 +194,7 @@ class Evaluator:
                 self._cols[k].append(v.cpu().numpy())
         self._seq.append(np.full(idx.size, sequence, dtype=object))
         if self.bin_edges_m is not None:
-            sums = depth_bin_sums(pred, gt, self.protocol, self.bin_edges_m, scale=self.scale,
-                                  pred_inverse=self.pred_inverse)
+            sums = depth_bin_sums(pred, gt, self.protocol, self.bin_edges_m, aligned=aligned)
             sums_np = {k: v.cpu().numpy() for k, v in sums.items()}
             if self._bins is None:
                 self._bins = sums_np

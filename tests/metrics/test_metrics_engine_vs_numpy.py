@@ -118,3 +118,20 @@ def test_depth_bins_drop_invalid_and_out_of_bin_pixels_exactly():
         assert sums["abs_rel"][k].item() == pytest.approx(((gk - pk).abs() / gk).sum().item(), rel=1e-12)
         assert sums["sq"][k].item() == pytest.approx(((gk - pk) ** 2).sum().item(), rel=1e-12)
         assert sums["c1"][k].item() == (torch.maximum(gk / pk, pk / gk) < 1.25).sum().item()
+
+
+def test_one_alignment_serves_metrics_and_bins():
+    from depthbench.metrics import depth_bin_sums
+    from depthbench.metrics.depth import aligned_batch
+
+    g = torch.Generator().manual_seed(9)
+    gt = torch.rand(2, 24, 32, generator=g) * 8 + 0.5
+    pred = torch.rand(2, 12, 16, generator=g) * 3 + 0.2  # another size: resized to the GT's
+    protocol = EvalProtocol(scaling="median")
+    aligned = aligned_batch(pred, gt, protocol)
+    for k, v in depth_metrics(pred, gt, protocol).items():
+        assert torch.equal(v.nan_to_num(-1), depth_metrics(pred, gt, protocol, aligned=aligned)[k].nan_to_num(-1)), k
+    plain, shared = depth_bin_sums(pred, gt, protocol, [0, 4, 9]), depth_bin_sums(pred, gt, protocol, [0, 4, 9],
+                                                                                  aligned=aligned)
+    assert all(torch.equal(plain[k], shared[k]) for k in plain)
+    assert aligned[2] is not None and aligned[2].shape == (2,)  # the per-frame median ratios
