@@ -15,12 +15,13 @@ On a GPU, ``--paper --device cuda`` gives the step time of the paper preset (MiD
 and large at their official sizes; random weights, which cost the same), ``--amp bf16`` with
 the networks' forward passes in mixed precision as ``loop.amp`` does.
 
-    python benchmarks/bench_train.py [--steps 10] [--paper] [--device cuda] [--amp bf16]
+    python benchmarks/bench_train.py [--steps 10] [--rounds 5] [--paper] [--device cuda] [--amp bf16]
 """
 
 from __future__ import annotations
 
 import argparse
+import statistics
 import time
 
 import torch
@@ -57,7 +58,8 @@ def timed(fn, steps: int, device: torch.device = torch.device("cpu")) -> float:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--steps", type=int, default=10)
+    parser.add_argument("--steps", type=int, default=10, help="steps per timing")
+    parser.add_argument("--rounds", type=int, default=5, help="interleaved rounds of the three timings")
     parser.add_argument("--paper", action="store_true", help="the paper preset's sizes (slow on a CPU)")
     parser.add_argument("--device", default="cpu", help="cpu, cuda, cuda:N or auto")
     parser.add_argument("--amp", default="off", choices=AMP_MODES, help="mixed precision of the networks")
@@ -112,9 +114,15 @@ def main() -> None:
         loss.backward()
         opt.step()
 
-    t_step = timed(selftune_step, args.steps, device)
-    t_nets = timed(network_passes, args.steps, device)
-    t_md2 = timed(monodepth2_step, args.steps, device)
+    # the three timings interleaved round by round (a shared machine's speed drifts within a
+    # minute): each figure is the median over rounds, the ratio the median of per-round ratios
+    rounds = {"step": [], "nets": [], "md2": []}
+    for _ in range(args.rounds):
+        rounds["step"].append(timed(selftune_step, args.steps, device))
+        rounds["nets"].append(timed(network_passes, args.steps, device))
+        rounds["md2"].append(timed(monodepth2_step, args.steps, device))
+    t_step, t_nets, t_md2 = (statistics.median(rounds[k]) for k in ("step", "nets", "md2"))
+    ratio = statistics.median(a / b for a, b in zip(rounds["step"], rounds["nets"], strict=True))
     student.eval()
     x = torch.rand(1, 3, 256, 384, device=device)
     with torch.no_grad():
@@ -127,7 +135,8 @@ def main() -> None:
     print(f"SelfTune step                      {t_step * 1000:8.1f} ms")
     print(f"unavoidable network passes         {t_nets * 1000:8.1f} ms")
     print(f"Monodepth2-style step (same net)   {t_md2 * 1000:8.1f} ms")
-    print(f"ratio SelfTune / network passes    {t_step / t_nets:8.2f}x   (target <= 1.25x)")
+    print(f"ratio SelfTune / network passes    {ratio:8.2f}x   (target <= 1.25x; median of {args.rounds} "
+          "interleaved rounds)")
     print(f"student inference at 256x384       {1.0 / t_inf:8.1f} frames/s")
 
 

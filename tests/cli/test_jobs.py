@@ -30,6 +30,15 @@ def test_jobs_wait_for_their_predecessors_and_longest_work_goes_first(tmp_path, 
     assert "selftune" in log and "euroc" in log  # the job's own output is kept
 
 
+def test_the_job_server_runs_jobs_side_by_side(tmp_path, capsys):
+    # two requests reach the server at once: both are forked, and each answer names its job
+    jobs = [Job(f"job {k}", ("list",), cost=float(k)) for k in range(4)]
+    seconds = run_jobs(jobs, 2, log_dir=tmp_path, fork=True)
+    assert sorted(seconds) == [f"job {k}" for k in range(4)]
+    assert capsys.readouterr().out.count(": ok in") == 4
+    assert all("datasets:" in (tmp_path / f"job_{k}.log").read_text() for k in range(4))
+
+
 @pytest.mark.parametrize("fork", [True, False])
 def test_a_failed_job_stops_its_dependents_and_names_its_error(tmp_path, capsys, fork):
     missing = tmp_path / "missing.h5"
