@@ -5,7 +5,8 @@ measures, in the same run:
 
 - the floor: a bare loop over the same frames doing only cv2.imread + remap (undistortion maps
   built once) + resize + an h5py write of each frame (gzip 1, one chunk per frame);
-- ``depthbench prepare euroc`` on the sequence with ``--workers 1`` and ``--workers 2``.
+- ``depthbench prepare euroc`` on the sequence with ``--workers 1`` and ``--workers 2`` (in this
+  process), and once as a command in a fresh interpreter (start-up and imports included).
 
 Targets: at least 0.8x the floor with one worker, close to 2x with two. Separately it times the
 GT-depth projection of a Vicon-room point cloud per frame, with the point count stated.
@@ -54,6 +55,19 @@ def prepare_fps(src: Path, out: Path, workers: int, frames: int) -> float:
     return frames / (time.perf_counter() - start)
 
 
+def command_fps(src: Path, out: Path, frames: int) -> float:
+    """``depthbench prepare euroc`` as a user runs it: a fresh interpreter, imports included."""
+    import os
+    import subprocess
+    import sys
+
+    start = time.perf_counter()
+    subprocess.run([sys.executable, "-m", "depthbench.cli.main", "prepare", "euroc", "--src", str(src), "--out",
+                    str(out), "--no-progress"], check=True, capture_output=True,
+                   env=dict(os.environ, OMP_NUM_THREADS="1"))
+    return frames / (time.perf_counter() - start)
+
+
 def projection_cost(tmp: Path) -> tuple[int, float]:
     """(points, seconds per frame) of the GT-depth projection on a synthetic Vicon room."""
     from depthbench.datasets.euroc import _PointCloudDepth
@@ -89,11 +103,14 @@ def main() -> None:
         floor = floor_loop(mav0, tmp / "floor.h5")
         one = prepare_fps(src, tmp / "out1", 1, n)
         two = prepare_fps(src, tmp / "out2", 2, n)
+        command = command_fps(src, tmp / "out3", n)
         points, per_frame = projection_cost(tmp)
     print(f"{n} frames of 752x480 -> 256x384 (grey, gzip 1)")
     print(f"floor loop (imread + remap + resize + h5py write)  {floor:7.1f} frames/s")
     print(f"prepare euroc --workers 1                          {one:7.1f} frames/s  ({one / floor:.2f}x floor)")
     print(f"prepare euroc --workers 2                          {two:7.1f} frames/s  ({two / floor:.2f}x floor)")
+    print(f"prepare euroc as a command (fresh interpreter)      {command:7.1f} frames/s  "
+          f"({command / floor:.2f}x floor)")
     print(f"GT-depth projection of {points} points: {per_frame * 1000:.1f} ms per 256x384 frame")
 
 

@@ -31,6 +31,7 @@ from __future__ import annotations
 import dataclasses
 import difflib
 import math
+import sys
 from dataclasses import dataclass
 from functools import cached_property
 
@@ -555,14 +556,12 @@ def camera_from_colmap(model: str, width: int, height: int, params) -> PinholeCa
 
 
 def _copy_K(K):
-    try:
-        import torch
-
-        if isinstance(K, torch.Tensor):
-            check_trailing("K", K, (3, 3))
-            return K.clone()
-    except ImportError:  # pragma: no cover - torch is a dependency
-        pass
+    # a tensor exists only where torch is imported already: a numpy caller (prepare) never pays
+    # the seconds of importing it
+    torch = sys.modules.get("torch")
+    if torch is not None and isinstance(K, torch.Tensor):
+        check_trailing("K", K, (3, 3))
+        return K.clone()
     K = as_float_array("K", K)
     check_trailing("K", K, (3, 3))
     return K.copy()

@@ -277,3 +277,17 @@ def test_vio_points_import_as_the_demo_does(asl, asl_h5, truth, tmp_path):
         gt = r.depth_m[iu[:, 1], iu[:, 0]]
         ratios.append(np.median(depth[gt > 0] / gt[gt > 0]))
     assert np.median(ratios) == pytest.approx(truth.vio_scale, rel=0.01)
+
+
+def test_prepare_never_imports_torch(asl, tmp_path):
+    # converting is numpy and OpenCV work: importing torch (3 s) was most of a short prepare's time
+    import subprocess
+    import sys
+
+    code = ("import sys; from depthbench.cli.main import main; "
+            f"rc = main(['prepare', 'euroc', '--src', {str(asl)!r}, '--out', {str(tmp_path)!r}, '--no-progress']); "
+            "print('torch' in sys.modules); sys.exit(rc)")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.strip().splitlines()[-1] == "False"
+    assert (tmp_path / "euroc" / "V1_01_easy.h5").exists()
