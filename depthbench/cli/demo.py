@@ -206,6 +206,10 @@ def run(args: argparse.Namespace) -> int:
 
     from depthbench.cli.jobs import run_jobs
 
+    from depthbench.core.errors import InputError
+
+    if args.jobs < 1:
+        raise InputError(None, f"--jobs must be >= 1, got {args.jobs}")
     out = Path(args.out)
     start = time.perf_counter()
     synth, prepare, methods = _jobs(args, out)

@@ -59,3 +59,11 @@ def test_demo_reports_into_its_own_folder(tmp_path):
                                        "--force"]
     args, _ = _plan(out, "--leaderboards", str(tmp_path / "leaderboards"))
     assert _report_argv(args, out)[-2:] == ["--out", str(tmp_path / "leaderboards")]  # checked, not forced
+
+
+def test_demo_refuses_no_slots(tmp_path, capsys):
+    from depthbench.cli.main import main
+
+    assert main(["demo", "--jobs", "0", "--out", str(tmp_path / "demo")]) == 2
+    assert "--jobs must be >= 1, got 0" in capsys.readouterr().err
+    assert not (tmp_path / "demo").exists()  # nothing written
