@@ -205,7 +205,6 @@ def run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from depthbench.cli.jobs import run_jobs
-
     from depthbench.core.errors import InputError
 
     if args.jobs < 1:
