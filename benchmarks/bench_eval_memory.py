@@ -11,7 +11,7 @@ and ``median-seq`` with a cheap deterministic predictor:
 It prints peak resident memory (``resource.getrusage(RUSAGE_SELF).ru_maxrss`` of the child) and
 frames/s; the streamed peak should not grow with the length (the 4N / N ratio is printed), and
 the slope per frame between N and 4N extrapolates the peak of a 5,000-frame sequence.
-The whole-sequence baseline runs only with ``--whole`` (it doubles the run time). ``--env
+The whole-sequence baseline runs at N frames always and also at 4N with ``--whole``. ``--env
 NAME=VALUE`` (repeatable) sets a variable in the children, e.g. ``MALLOC_ARENA_MAX=2`` to test
 an allocator setting.
 
@@ -102,7 +102,7 @@ def main() -> None:
     parser.add_argument("--frames", type=int, default=25, help="N (the long sequence has 4N; default 25)")
     parser.add_argument("--height", type=int, default=240)
     parser.add_argument("--width", type=int, default=320)
-    parser.add_argument("--whole", action="store_true", help="also measure the whole-sequence baseline")
+    parser.add_argument("--whole", action="store_true", help="also measure the whole-sequence baseline at 4N")
     parser.add_argument("--env", action="append", default=[], metavar="NAME=VALUE",
                         help="environment variable for the measured processes (repeatable)")
     args = parser.parse_args()
@@ -121,27 +121,25 @@ def main() -> None:
               + (f" ({extra})" if extra else ""))
         print(f"{'mode':<9} {'frames':>6} {'peak MB':>8} {'frames/s':>9} {'abs_rel':>9}")
         table = {}
-        modes = ("whole", "streamed") if args.whole else ("streamed",)
-        for mode in modes:
-            for n in lengths:
-                r = measure(paths[n], mode, env)
-                table[mode, n] = r
-                print(f"{mode:<9} {n:>6} {r['peak_mb']:>8.0f} {r['fps']:>9.1f} {r['abs_rel']:>9.5f}", flush=True)
-        for mode in modes:
+        # the whole-sequence baseline at N frames always (a same-run baseline), at 4N with --whole
+        runs = [("whole", lengths[0]), *((("whole", lengths[1]),) if args.whole else ()),
+                ("streamed", lengths[0]), ("streamed", lengths[1])]
+        for mode, n in runs:
+            r = measure(paths[n], mode, env)
+            table[mode, n] = r
+            print(f"{mode:<9} {n:>6} {r['peak_mb']:>8.0f} {r['fps']:>9.1f} {r['abs_rel']:>9.5f}", flush=True)
+        for mode in ("whole", "streamed") if args.whole else ("streamed",):
             a, b = table[mode, lengths[0]], table[mode, lengths[1]]
-            print(f"{mode}: peak RSS {a['peak_mb']:.0f} MB at {lengths[0]} frames, {b['peak_mb']:.0f} MB at "
-                  f"{lengths[1]} frames, 4N/N {b['peak_mb'] / a['peak_mb']:.2f}x; "
-                  f"frames/s 4N/N {b['fps'] / a['fps']:.2f}x")
             slope = (b["peak_mb"] - a["peak_mb"]) / (lengths[1] - lengths[0])
             far = a["peak_mb"] + slope * (EXTRAPOLATE_FRAMES - lengths[0])
-            print(f"{mode}: peak {a['peak_mb']:.0f} MB at {lengths[0]} frames, slope {slope:+.3f} MB/frame, "
-                  f"extrapolated {far:.0f} MB at {EXTRAPOLATE_FRAMES} frames")
-        if not args.whole:
-            return
-        s, w = table["streamed", lengths[1]], table["whole", lengths[1]]
-        print(f"streamed vs whole at {lengths[1]} frames: peak {s['peak_mb'] / w['peak_mb']:.2f}x, "
-              f"frames/s {s['fps'] / w['fps']:.2f}x")
-
+            print(f"{mode}: peak RSS {a['peak_mb']:.0f} MB at {lengths[0]} frames, {b['peak_mb']:.0f} MB at "
+                  f"{lengths[1]} (4N/N {b['peak_mb'] / a['peak_mb']:.2f}x, slope {slope:+.3f} MB/frame, "
+                  f"extrapolated {far:.0f} MB at {EXTRAPOLATE_FRAMES}); frames/s 4N/N {b['fps'] / a['fps']:.2f}x")
+        for n in lengths:
+            if ("whole", n) in table:
+                s, w = table["streamed", n], table["whole", n]
+                print(f"streamed vs whole at {n} frames: peak {s['peak_mb'] / w['peak_mb']:.2f}x, "
+                      f"frames/s {s['fps'] / w['fps']:.2f}x")
 
 if __name__ == "__main__":
     main()

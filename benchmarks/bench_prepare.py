@@ -110,7 +110,7 @@ def main() -> None:
     print(f"prepare euroc --workers 1                          {one:7.1f} frames/s  ({one / floor:.2f}x floor)")
     print(f"prepare euroc --workers 2                          {two:7.1f} frames/s  ({two / floor:.2f}x floor)")
     print(f"prepare euroc as a command (fresh interpreter)      {command:7.1f} frames/s  "
-          f"({command / floor:.2f}x floor)")
+          f"({command / floor:.2f}x floor, {command / one:.2f}x in-process: the start-up's share)")
     print(f"GT-depth projection of {points} points: {per_frame * 1000:.1f} ms per 256x384 frame")
 
 

@@ -18,10 +18,10 @@ A second demo reuses what is done: native data and sequence files that exist, ru
 complete (an interrupted one starts over); ``--fresh`` redoes everything.
 
 The jobs form one graph (each sequence synthesised by its own job, each dataset prepared once its
-sequences exist, its runs started once it is prepared) run two at a time, each in its own
-process on one thread (on a two-core machine that is faster than one process on two threads),
-the job with the most work waiting behind it first (:mod:`depthbench.cli.jobs`); every job's
-output is kept in ``OUT/logs/``. ``--quick`` runs a subset (EuRoC only,
+sequences exist, its runs started once it is prepared) run ``--jobs`` at a time (default 2),
+each in its own process on one thread (on a two-core machine that is faster than one process on
+two threads), the job with the most work waiting behind it first (:mod:`depthbench.cli.jobs`);
+every job's output is kept in ``OUT/logs/``. ``--quick`` runs a subset (EuRoC only,
 fewer frames, the main rows of Tables I and II).
 """
 
@@ -66,7 +66,8 @@ SPARSE_METHODS = ("vi-depth-ga", "sparse-completion")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--out", default="demo-out", help="working folder: native/, data/, runs/ (default demo-out)")
+    parser.add_argument("--out", default="demo-out",
+                        help="working folder: native/, data/, runs/, logs/ (default demo-out)")
     parser.add_argument("--leaderboards", help="where the report goes (default OUT/leaderboards)")
     parser.add_argument("--quick", action="store_true", help="EuRoC only, fewer frames and runs")
     parser.add_argument("--frames", type=int, help="frames per synthetic sequence (default 120; quick 48)")

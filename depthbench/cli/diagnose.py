@@ -2,7 +2,9 @@
 
 Runs the ladder's rungs as SelfTune ablations (``ladder-A`` ... ``ladder-D-oracle0.2``, see
 :mod:`depthbench.methods.ladder`) and the two references (SelfTune ``full``, which is rung D with
-the release teacher, and Monodepth2), two jobs at a time; runs that are complete are reused.
+the release teacher, and Monodepth2), ``--jobs`` at a time (default 2; rung B is left out where
+``data.pose_source=gt`` is set: it would repeat A); runs that are complete are reused; each
+run's output goes to ``logs/`` beside the runs folder.
 Then prints Table V for the dataset; ``depthbench report`` puts it in the leaderboards with the
 figure of RMSE against teacher quality.
 """
@@ -36,7 +38,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
-    from depthbench.cli.jobs import ladder_jobs, pending_run, run_jobs
+    from depthbench.cli.jobs import ladder_jobs, pending_run, run_dir_of, run_jobs
     from depthbench.core.errors import InputError
     from depthbench.core.runs import read_runs
     from depthbench.report.tables import group_runs, ladder_table, render_markdown
@@ -47,17 +49,14 @@ def run(args: argparse.Namespace) -> int:
     common = ["--preset", args.preset, "--runs", args.runs, "--no-progress"]
     rungs = [r.strip() for r in args.rungs.split(",") if r.strip()] if args.rungs else None
     jobs = ladder_jobs(args.dataset, data_args, common, rungs=rungs, references=not args.no_references)
-    labels = {job.argv: job.label for job in jobs}
+    wanted = {run_dir_of(job).name for job in jobs}
     todo = [j for j in (pending_run(j, args.fresh) for j in jobs) if j is not None]
     if todo:
-        print(f"[ladder] {len(todo)} job(s)")
-        run_jobs(todo, args.jobs)
+        logs = Path(args.runs).parent / "logs"  # beside the runs, as the demo's OUT/runs and OUT/logs
+        print(f"[ladder] {len(todo)} job(s); logs in {logs}/")
+        run_jobs(todo, args.jobs, log_dir=logs)
     else:
         print(f"every run of the ladder is complete in {args.runs} (--fresh redoes them)")
-    from depthbench.cli.main import build_parser
-    from depthbench.cli.run import plan
-
-    wanted = {plan(build_parser().parse_args(argv))[2].name for argv in labels}
     runs, _ = read_runs(Path(args.runs))
     runs = [r for r in runs if r.run_id in wanted and r.summary.get("evaluations")]
     table = ladder_table(group_runs(runs))

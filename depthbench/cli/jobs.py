@@ -19,7 +19,7 @@ import os
 import sys
 from pathlib import Path
 
-__all__ = ["Job", "pending_run", "run_jobs", "ladder_jobs", "critical_path"]
+__all__ = ["Job", "pending_run", "run_dir_of", "run_jobs", "ladder_jobs", "critical_path"]
 
 #: Environment of every job: one thread per process (on a small machine several processes of one
 #: thread each finish sooner than one process using every core).
@@ -48,22 +48,25 @@ class Job:
     after: tuple[str, ...] = ()
     cost: float = 1.0
 
-    def with_argv(self, argv) -> Job:
-        return dataclasses.replace(self, argv=tuple(argv))
+
+def run_dir_of(job: Job) -> Path:
+    """The run directory of a ``depthbench run`` job (as that command plans it)."""
+    from depthbench.cli.main import build_parser
+    from depthbench.cli.run import plan
+
+    return plan(build_parser().parse_args(list(job.argv)))[2]
 
 
 def pending_run(job: Job, fresh: bool) -> Job | None:
     """The job as it must run: None if its run is complete (and not ``fresh``), with ``--force``
     if it is to be redone or was interrupted (its directory is that of 'depthbench run')."""
-    from depthbench.cli.main import build_parser
-    from depthbench.cli.run import plan
     from depthbench.core.io import partial_name
 
-    _, _, run_dir, _ = plan(build_parser().parse_args(list(job.argv)))
+    run_dir = run_dir_of(job)
     if (run_dir / "summary.json").exists() and not fresh:
         return None
     if fresh or run_dir.exists() or partial_name(run_dir).exists():
-        return job.with_argv([*job.argv, "--force"])
+        return dataclasses.replace(job, argv=(*job.argv, "--force"))
     return job
 
 
@@ -151,9 +154,6 @@ def run_jobs(jobs: list[Job], parallel: int, *, log_dir: str | os.PathLike | Non
                     running[job.label] = (job, starter.start(list(job.argv), log), time.perf_counter(), log)
             elif not running:
                 break
-            if not running:
-                missing = sorted({d for j in waiting for d in j.after} - done)
-                raise DepthbenchError(f"jobs wait for jobs that never ran: {', '.join(missing)}")
             label, code = starter.wait_any({k: v[1] for k, v in running.items()})
             job, _, t0, log = running.pop(label)
             seconds[label] = time.perf_counter() - t0
@@ -165,7 +165,8 @@ def run_jobs(jobs: list[Job], parallel: int, *, log_dir: str | os.PathLike | Non
             if code == 0:
                 done.add(label)
             else:
-                errors = [line for line in lines if "error" in line.lower()] or lines or [f"exit {code}"]
+                # the CLI's one-line error ("depthbench CMD: error: ..."), else the output's last line
+                errors = [line for line in lines if ": error: " in line] or lines or [f"exit {code}"]
                 failures.append((label, errors[-1]))
     finally:
         starter.close()
@@ -305,7 +306,7 @@ def _forked_job(argv: list[str], log: str) -> None:
 
         code = main(argv)
     except SystemExit as exc:  # argparse
-        code = exc.code if isinstance(exc.code, int) else 1
+        code = 0 if exc.code is None else exc.code if isinstance(exc.code, int) else 1
     except BaseException:
         import traceback
 
@@ -324,7 +325,8 @@ def ladder_jobs(dataset: str, data_args: list[str], common: list[str], *, rungs:
     Args:
         data_args: ``--dataset`` and ``--set`` options of the data.
         common: ``--preset``, ``--runs`` ... options of every run.
-        rungs: the rungs to run (default all, see :data:`depthbench.methods.ladder.RUNGS`).
+        rungs: the rungs to run (default all, see :data:`depthbench.methods.ladder.RUNGS`, but B
+            where ``data_args`` set ``data.pose_source=gt``: it would repeat A).
         references: also SelfTune ``full`` (rung D with the release teacher) and Monodepth2 (the
             reference line of the figure).
         after: labels of the jobs that prepare the data.
@@ -336,6 +338,10 @@ def ladder_jobs(dataset: str, data_args: list[str], common: list[str], *, rungs:
     unknown = [r for r in chosen if r not in RUNGS]
     if unknown:
         raise ConfigError(f"unknown ladder rung(s) {', '.join(unknown)}; known: {', '.join(RUNGS)}")
+    if "data.pose_source=gt" in data_args and not rungs:
+        # rung B is rung A with the data's VIO poses: where the runs are told to use GT poses (data
+        # without VIO, e.g. ScanNet) it would be rung A again
+        chosen = [r for r in chosen if r != "B"]
     jobs = [Job(f"ladder {rung} {dataset}", ("run", "selftune", "--ablation", RUNGS[rung][0], *data_args, *common),
                 after, run_cost("selftune", dataset)) for rung in chosen]
     if references:

@@ -149,11 +149,11 @@ def run(args: argparse.Namespace) -> int:
     write_manifest(out, complete=True, **fields)
     note = "" if primary == "none" else f" (relative depth: score it with 'eval --scaling {primary}')"
     print(f"{len(frames)} depth maps -> {out}{note}")
-    if hasattr(cfg, "min_depth_m") and hasattr(cfg, "max_depth_m") and primary == "none":
-        from depthbench.methods.evaluation import bounds_warning, count_at_bounds, range_report
+    from depthbench.methods.evaluation import bounds_warning, count_at_bounds, range_report, run_depth_range
 
-        warning = bounds_warning(range_report(count_at_bounds(pred, cfg.min_depth_m, cfg.max_depth_m),
-                                              cfg.min_depth_m, cfg.max_depth_m))
+    depth_range = run_depth_range(summary)
+    if depth_range is not None:
+        warning = bounds_warning(range_report(count_at_bounds(pred, *depth_range), *depth_range))
         if warning:
             print(warning)
     if args.cloud:

@@ -243,7 +243,9 @@ def _load_run(run_dir: Path, size: tuple[int, int] | None) -> Model:
         depth = predictor(x, Kt, {}).float()[:, None]
         return _back(depth, rgb.shape[:2])
 
-    depth_range = (cfg.min_depth_m, cfg.max_depth_m) if hasattr(cfg, "min_depth_m") else None
+    from depthbench.methods.evaluation import run_depth_range
+
+    depth_range = run_depth_range(read_run_summary(run_dir))  # checked as at training time
     return Model(predict, True, {"run": str(run_dir), "method": method, "units": "metres (z-depth)"}, depth_range)
 
 

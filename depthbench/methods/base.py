@@ -304,7 +304,9 @@ def train_and_evaluate(*, method: str, cfg: Any, run_dir: Path, data, task=None,
             "data": data.describe(),
         }
         if task is not None:  # the size of what was trained, for a fair comparison of methods
-            provenance["trained_parameters"] = {name: sum(p.numel() for p in m.parameters())
+            # what the optimiser updates: a frozen module (ladder rungs A-C's student) counts 0
+            optimised = {id(p) for group in task.param_groups() for p in group["params"]}
+            provenance["trained_parameters"] = {name: sum(p.numel() for p in m.parameters() if id(p) in optimised)
                                                 for name, m in task.modules().items()}
         provenance["wall_s"] = round(time.perf_counter() - started, 1)
         for key, value in provenance.items():

@@ -63,6 +63,16 @@ def range_report(counts: np.ndarray, min_depth_m: float, max_depth_m: float) -> 
             "at_bounds_fraction": fraction, "warning": fraction > BOUNDS_WARNING_FRACTION}
 
 
+def run_depth_range(summary: dict) -> tuple[float, float] | None:
+    """``(min_depth_m, max_depth_m)`` of a run whose predictions are metric and bounded (its
+    summary has ``prediction_range``, as SelfTune's do), else None: the runs whose predictions
+    get the bounds check, at training time and by ``predict``."""
+    report = summary.get("prediction_range")
+    if not isinstance(report, dict) or "min_depth_m" not in report or "max_depth_m" not in report:
+        return None
+    return float(report["min_depth_m"]), float(report["max_depth_m"])
+
+
 def bounds_warning(report: dict) -> str | None:
     """One line when a :func:`range_report` says the prediction is pinned at its bounds, else None."""
     if not report.get("warning"):

@@ -67,7 +67,8 @@ LADDER_ABLATIONS: dict[str, list[str]] = {name: overrides for name, overrides, _
 
 
 def rung_of(ablation: str) -> str | None:
-    """The ladder rung an ablation is (``"A"``, ``"D-oracle0.1"``, ``"D-release"`` for ``full``), else None."""
+    """The ladder rung an ablation is (``"A"``, ``"D-oracle0.1"`` ...), else None (``full`` too: the
+    report shows it as rung ``D-release``)."""
     for rung, (name, _, _) in RUNGS.items():
         if name == ablation:
             return rung

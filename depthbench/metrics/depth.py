@@ -311,6 +311,7 @@ def aligned_batch(pred: torch.Tensor, gt: torch.Tensor, protocol: EvalProtocol, 
     return _align(pred, gt, protocol, scale, pred_inverse)
 
 
+@torch.no_grad()
 def depth_metrics(pred: torch.Tensor, gt: torch.Tensor, protocol: EvalProtocol, *, scale=None,
                   pred_inverse: bool = False, aligned: tuple | None = None) -> dict[str, torch.Tensor]:
     """Per-frame depth metrics of a batch.

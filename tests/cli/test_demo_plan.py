@@ -53,9 +53,16 @@ def test_the_demo_runs_the_ladder_on_every_dataset_and_diagnose_names_bad_rungs(
     jobs = _plan(tmp_path)[2]
     for name in ("euroc", "openloris", "scannet"):
         for rung, (ablation, _, _) in RUNGS.items():
+            if (rung, name) == ("B", "scannet"):
+                # no VIO: the runs use GT poses, and rung B (the data's VIO poses) would repeat A
+                assert "ladder B scannet" not in jobs
+                continue
             argv = jobs[f"ladder {rung} {name}"]
             assert argv[:4] == ["run", "selftune", "--ablation", ablation] and "cpu" in argv
     assert jobs["ladder A scannet"].count("data.pose_source=gt") == 1  # ScanNet has no VIO
+    assert sum(label.startswith("ladder ") for label in jobs) == 3 * len(RUNGS) - 1
+    explicit = [job.label for job in ladder_jobs("scannet", ["--set", "data.pose_source=gt"], [], rungs=["B"])]
+    assert explicit[0] == "ladder B scannet"  # asked for by name, it runs
     quick = _plan(tmp_path, quick=True)[2]
     assert not any(label.startswith("ladder") for label in quick)
     refs = [job.label for job in ladder_jobs("euroc", ["--dataset", "euroc"], [], rungs=["A"])]

@@ -62,3 +62,22 @@ def test_diagnose_runs_its_rungs_through_the_job_runner(synthetic_root, tmp_path
     assert "frozen oracle:sigma=0" in row  # Table V printed from the run the job wrote
     assert main(argv) == 0  # complete: reused, not redone
     assert "every run of the ladder is complete" in capsys.readouterr().out
+
+
+def test_a_forked_run_writes_what_a_fresh_interpreter_writes(synthetic_root, tiny_checkpoint, tmp_path):
+    # the job server's children must not inherit anything that changes a result
+    import filecmp
+    import json
+
+    def argv(runs):
+        return ("run", "selftune", "--preset", "tiny", "--dataset", "synthetic", "--set", f"data.root={synthetic_root}",
+                "--set", f"student.checkpoint={tiny_checkpoint}", "--set", f"teacher.checkpoint={tiny_checkpoint}",
+                "--set", "loop.epochs=1", "--runs", str(runs), "--no-progress")
+
+    for fork in (True, False):
+        run_jobs([Job("run", argv(tmp_path / f"fork{fork}"))], 1, log_dir=tmp_path / f"logs{fork}", fork=fork)
+    (forked,), (fresh,) = ((tmp_path / f"fork{f}").iterdir() for f in (True, False))
+    for name in ("frames.csv", "curves.csv", "depth_bins.csv"):
+        assert filecmp.cmp(forked / name, fresh / name, shallow=False), name
+    a, b = (json.loads((d / "summary.json").read_text())["evaluations"] for d in (forked, fresh))
+    assert a == b and a["none"]["metrics"]["abs_rel"]["mean"] > 0

@@ -152,3 +152,28 @@ def test_colourise_is_bright_near_and_labels_metres():
     assert out.shape == (40, 50, 3) and out[:, -1].sum() > out[:, 0].sum()
     with_bar = colourise(inv, colorbar=True, metric=True)
     assert with_bar.shape[0] == 40 and with_bar.shape[1] > 50
+
+
+def test_the_bounds_warning_follows_the_runs_recorded_range(trained_run, photos, synthetic_root, tmp_path, run_cli):
+    # a run whose summary records its depth range gets the check (as at training time); a run
+    # without one (a median-scaled method) never does, whatever its config's bounds
+    import shutil
+
+    pinned = tmp_path / "pinned"
+    shutil.copytree(trained_run, pinned)
+    summary = json.loads((pinned / "summary.json").read_text())
+    summary["prediction_range"].update(min_depth_m=0.001, max_depth_m=0.002)  # every depth is "at the far bound"
+    (pinned / "summary.json").write_text(json.dumps(summary))
+    data = synthetic_root / "synthetic" / "V2_01_easy.h5"
+    for k, args in enumerate((["--images", str(photos)], ["--data", str(data)])):
+        rc, out, err = run_cli("predict", "--run", str(pinned), *args, "--out", str(tmp_path / f"p{k}"),
+                               "--no-progress")
+        assert rc == 0, err
+        warning = [line for line in (out + err).splitlines() if line.startswith("WARNING")]
+        assert len(warning) == 1 and "100.0 % of predicted pixels are at the depth bounds" in warning[0]
+    del summary["prediction_range"]
+    (pinned / "summary.json").write_text(json.dumps(summary))
+    rc, out, err = run_cli("predict", "--run", str(pinned), "--images", str(photos), "--out", str(tmp_path / "q"),
+                           "--no-progress")
+    assert rc == 0, err
+    assert "WARNING" not in out + err

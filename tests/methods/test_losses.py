@@ -233,6 +233,14 @@ def test_reused_target_statistics_and_identity_error_give_the_same_bits():
     x, y = rand(2, 3, 12, 16, seed=3).float(), rand(2, 3, 12, 16, seed=4).float()
     stats = ssim_target_stats(y)
     assert torch.equal(ssim_loss_map(x, y, stats), ssim_loss_map(x, y))
+    # against the single five-channel pooling the loss had before the target's share was split off
+    from depthbench.methods.losses import _box3
+
+    five = _box3(torch.nn.functional.pad(torch.cat([x, y, x * x, y * y, x * y], 1), (1, 1, 1, 1), mode="reflect"))
+    m_x, m_y, s_xx, s_yy, s_xy = five.split(3, 1)
+    num = (2 * m_x * m_y + 0.01**2) * (2 * (s_xy - m_x * m_y) + 0.03**2)
+    den = (m_x * m_x + m_y * m_y + 0.01**2) * ((s_xx - m_x * m_x) + (s_yy - m_y * m_y) + 0.03**2)
+    assert torch.equal(ssim_loss_map(x, y), torch.clamp((1 - num / den) / 2, 0, 1))
     # the stacked five-channel pooling of the textbook form, per channel the same sums
     pad = torch.nn.functional.pad(torch.cat([x, y, x * x, y * y, x * y], 1), (1, 1, 1, 1), mode="reflect")
     mu_x, mu_y, xx, yy, xy = torch.nn.functional.avg_pool2d(pad, 3, 1).split(3, 1)

@@ -45,6 +45,14 @@ def test_tiny_run_writes_a_run_directory_with_finite_metrics(synthetic_root, tin
     assert (run_dir / "config.yaml").read_text().startswith("ablation: full")
 
 
+def test_a_frozen_student_counts_no_trained_parameters(synthetic_root, tiny_checkpoint, tmp_path):
+    # rung C's set-up: only the head's two affine parameters are optimised
+    cfg = tiny_config(synthetic_root, tiny_checkpoint, "student.freeze=true", "loop.epochs=1")
+    SelfTune().run(cfg, tmp_path / "run", progress=False)
+    summary = json.loads((tmp_path / "run" / "summary.json").read_text())
+    assert summary["trained_parameters"] == {"student": 0, "head": 2}
+
+
 def test_ablation_switches_losses(synthetic_root, tiny_checkpoint, tmp_path):
     cfg = tiny_config(synthetic_root, tiny_checkpoint, ablation="photo-only")
     assert cfg.loss.w_c == 0 and cfg.loss.w_d == 0 and cfg.ablation == "photo-only"

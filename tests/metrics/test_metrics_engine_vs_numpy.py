@@ -134,4 +134,10 @@ def test_one_alignment_serves_metrics_and_bins():
     plain, shared = depth_bin_sums(pred, gt, protocol, [0, 4, 9]), depth_bin_sums(pred, gt, protocol, [0, 4, 9],
                                                                                   aligned=aligned)
     assert all(torch.equal(plain[k], shared[k]) for k in plain)
-    assert aligned[2] is not None and aligned[2].shape == (2,)  # the per-frame median ratios
+    # the per-frame median ratios, as a direct median of the resized prediction gives them
+    up = torch.nn.functional.interpolate(pred[:, None], size=(24, 32), mode="bilinear", align_corners=False)[:, 0]
+    expected = torch.tensor([gt[i].median().item() / up[i].median().item() for i in range(2)], dtype=torch.float64)
+    torch.testing.assert_close(aligned[2], expected, rtol=0.02, atol=0)
+    # metrics keep working on a prediction that carries gradients (a training monitor's)
+    out = depth_metrics(pred.clone().requires_grad_(True), gt, protocol)
+    assert torch.equal(out["abs_rel"], depth_metrics(pred, gt, protocol)["abs_rel"])

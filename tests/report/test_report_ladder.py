@@ -80,3 +80,11 @@ def test_report_writes_table_v_and_the_ladder_figure_and_keeps_rungs_out_of_tabl
     assert "ladder" not in table2 and "oracle" not in table2
     csv = (tmp_path / "out" / "table5_ladder.csv").read_text().splitlines()
     assert csv[0].startswith("method,") and "rung" in csv[0] and len(csv) == 1 + 7
+
+
+def test_the_reports_rung_order_names_every_rung_of_the_ladder():
+    # a rung missing from the report's order would leave its runs out of Table V silently
+    from depthbench.methods.ladder import RUNGS
+    from depthbench.report.names import LADDER_RUNG_ORDER
+
+    assert LADDER_RUNG_ORDER == (*RUNGS, "D-release")

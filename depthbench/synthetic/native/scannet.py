@@ -228,18 +228,19 @@ def write_split_lists(root: Path, names: list[str]) -> None:
     folder.mkdir(parents=True, exist_ok=True)
     # several writers of one root (the demo synthesises each scene in its own process) take turns,
     # holding a lock on the folder itself (no lock file is left among the lists)
-    fd = os.open(folder, os.O_RDONLY)
     try:
-        try:
-            import fcntl
-
+        import fcntl
+    except ImportError:  # no fcntl (Windows): one writer at a time is the caller's business
+        fcntl = None
+    fd = os.open(folder, os.O_RDONLY) if fcntl is not None else None
+    try:
+        if fd is not None:
             fcntl.flock(fd, fcntl.LOCK_EX)
-        except ImportError:  # no fcntl: one writer at a time is the caller's business
-            pass
         for split in ("train", "val", "test"):
             path = folder / f"scannetv2_{split}.txt"
             listed = set(path.read_text().split()) if path.exists() else set()
             listed |= {n for n in names if split_of(n) == split}
             write_text_atomic(path, "".join(f"{n}\n" for n in sorted(listed)))
     finally:
-        os.close(fd)
+        if fd is not None:
+            os.close(fd)
