@@ -237,7 +237,7 @@ class Snippet:
         offsets: (S,) int64 frame offsets relative to ``index``; offsets[ref] == 0.
         ref: position of the target frame in the snippet (where offsets == 0).
         t_ns: (S,) int64 timestamps.
-        images: (S, H, W, C) uint8.
+        images: (S, H, W, C) uint8 (None where not asked for).
         K: (3, 3) float64 intrinsics in pixels.
         T_world_cam: (S, 4, 4) float64 poses of the chosen source, or None if none was asked.
         pose_source: the name of that source.
@@ -250,7 +250,7 @@ class Snippet:
     offsets: np.ndarray
     ref: int
     t_ns: np.ndarray
-    images: np.ndarray
+    images: np.ndarray | None
     K: np.ndarray
     T_world_cam: np.ndarray | None
     pose_source: str | None
@@ -958,8 +958,10 @@ class Sequence:
         pose_source: str | None = None,
         sparse_source: str | None = None,
         with_depth: bool = False,
+        with_images: bool = True,
     ) -> Snippet:
-        """The frames ``i + offsets`` with poses of ``pose_source`` and the target's extras."""
+        """The frames ``i + offsets`` with poses of ``pose_source`` and the target's extras
+        (``with_images=False``: without reading the images, for a reader that keeps them)."""
         offsets_arr = np.asarray(offsets, dtype=np.int64)
         if 0 not in offsets_arr:
             raise ShapeError(f"snippet offsets must contain 0, got {list(offsets)}")
@@ -972,7 +974,7 @@ class Sequence:
             offsets=offsets_arr,
             ref=int(np.flatnonzero(offsets_arr == 0)[0]),
             t_ns=self.t_ns[idx],
-            images=self.read_images(idx),
+            images=self.read_images(idx) if with_images else None,
             K=self.K.copy(),
             T_world_cam=None if pose_source is None else self.poses(pose_source)[idx],
             pose_source=pose_source,

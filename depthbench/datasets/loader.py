@@ -16,6 +16,11 @@ S = len(offsets) and position ``ref`` (where offsets == 0) is the target frame. 
 images are resized (area averaging), K follows (pixel-centre convention), depth is resized by
 nearest neighbour and sparse points are scaled before splatting. Files are opened lazily, once
 per worker process (see :class:`~depthbench.datasets.format.Sequence`).
+
+With ``cache_mb``, each process keeps the frames it has read and resized (uint8, as stored) up to
+that many MiB: a training loop reads every frame once per epoch and once per snippet it is in
+(three times with snippets t-1, t, t+1), and the reads and resizes were most of an item's cost.
+Cached or not, an item is the same bytes.
 """
 
 from __future__ import annotations
@@ -71,6 +76,8 @@ class SnippetDataset(Dataset):
         candidates: per-file target frames (a list of index arrays, one per path) instead of
             ``split``.
         rgb: replicate grey images to three channels.
+        cache_mb: MiB of read (and resized) frames kept per process; 0 keeps none. Frames beyond
+            the budget are read each time.
     """
 
     def __init__(
@@ -85,8 +92,12 @@ class SnippetDataset(Dataset):
         size: tuple[int, int] | None = None,
         candidates: TypingSequence[np.ndarray] | None = None,
         rgb: bool = True,
+        cache_mb: float = 0,
     ):
         self.rgb = rgb
+        self.cache_bytes = int(cache_mb * 2**20)
+        self._frames: dict[tuple[int, int], np.ndarray] = {}
+        self._cached_bytes = 0
         self.sequences = [p if isinstance(p, Sequence) else Sequence(p) for p in paths]
         self.size = None if size is None else (int(size[0]), int(size[1]))
         self.offsets = tuple(int(o) for o in offsets)
@@ -103,19 +114,49 @@ class SnippetDataset(Dataset):
     def __len__(self) -> int:
         return int(self.items.shape[0])
 
+    def __getstate__(self) -> dict:
+        state = dict(self.__dict__)  # a worker process starts with an empty cache
+        state["_frames"], state["_cached_bytes"] = {}, 0
+        return state
+
+    def _resized(self, im: np.ndarray) -> np.ndarray:
+        """(h, w, C) uint8 stored image -> (H, W, C) at ``size`` (area averaging when shrinking)."""
+        nh, nw = self.size
+        interp = cv2.INTER_AREA if nh < im.shape[0] else cv2.INTER_LINEAR
+        return cv2.resize(im, (nw, nh), interpolation=interp).reshape(nh, nw, -1)
+
+    def _images(self, sid: int, frames: np.ndarray) -> np.ndarray:
+        """(S, H, W, C) uint8 frames of sequence ``sid`` at ``size``, through the frame cache."""
+        seq = self.sequences[sid]
+        missing = [int(j) for j in frames if (sid, int(j)) not in self._frames]
+        read = dict(zip(missing, seq.read_images(missing), strict=True)) if missing else {}
+        out = []
+        for j in (int(j) for j in frames):
+            im = self._frames.get((sid, j))
+            if im is None:
+                im = read[j]
+                if self.size is not None and self.size != (seq.height, seq.width):
+                    im = self._resized(im)
+                if self._cached_bytes + im.nbytes <= self.cache_bytes:
+                    self._frames[(sid, j)] = im
+                    self._cached_bytes += im.nbytes
+            out.append(im)
+        return np.stack(out)
+
     def __getitem__(self, k: int) -> dict[str, torch.Tensor]:
         sid, i = (int(x) for x in self.items[k])
         seq = self.sequences[sid]
+        cached = self.cache_bytes > 0
         snip = seq.snippet(i, self.offsets, pose_source=self.pose_source, sparse_source=self.sparse_source,
-                           with_depth=self.with_depth)
-        images_np, K, depth = snip.images, snip.K, snip.depth_m
+                           with_depth=self.with_depth, with_images=not cached)
+        images_np = self._images(sid, i + np.asarray(self.offsets)) if cached else snip.images
+        K, depth = snip.K, snip.depth_m
         h, w = seq.height, seq.width
         uv = snip.sparse_uv
         if self.size is not None and self.size != (h, w):
             nh, nw = self.size
-            interp = cv2.INTER_AREA if nh < h else cv2.INTER_LINEAR
-            images_np = np.stack([cv2.resize(im, (nw, nh), interpolation=interp).reshape(nh, nw, -1)
-                                  for im in images_np])
+            if not cached:
+                images_np = np.stack([self._resized(im) for im in images_np])
             K = resize_intrinsics(K, (h, w), (nh, nw))
             if depth is not None:
                 depth = cv2.resize(depth, (nw, nh), interpolation=cv2.INTER_NEAREST)

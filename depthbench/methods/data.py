@@ -195,12 +195,14 @@ def resolve_data(cfg: DataConfig, *, need_train: bool = True, need_poses: bool =
     return ResolvedData(setting, train, test, [str(s) for s in skipped], pose, sparse, metric)
 
 
-def training_set(data: ResolvedData, cfg: DataConfig, *, with_sparse: bool = False, with_depth: bool = False):
+def training_set(data: ResolvedData, cfg: DataConfig, *, with_sparse: bool = False, with_depth: bool = False,
+                 cache_mb: float = 0):
     """The snippets every self-supervised method trains on: frames (t − k, t, t + k) with
     k = ``cfg.frame_step`` of the train sequences at ``cfg.size``, with the chosen pose source
     (and sparse source), capped to ``cfg.max_train_frames`` snippets spread evenly over the set.
     ``with_depth`` adds the target's GT depth (``"depth_m"``): for oracle networks only, never a
-    training loss."""
+    training loss. ``cache_mb``: frames kept in memory (``loop.cache_mb``; see
+    :class:`~depthbench.datasets.loader.SnippetDataset`)."""
     offsets = (-cfg.frame_step, 0, cfg.frame_step)
     import numpy as np
 
@@ -208,7 +210,7 @@ def training_set(data: ResolvedData, cfg: DataConfig, *, with_sparse: bool = Fal
 
     ds = SnippetDataset(data.train, offsets=offsets, pose_source=data.pose_source,
                         sparse_source=data.sparse_source if with_sparse else None, size=cfg.resize,
-                        with_depth=with_depth)
+                        with_depth=with_depth, cache_mb=cache_mb)
     if cfg.max_train_frames and len(ds) > cfg.max_train_frames:
         ds.items = ds.items[np.linspace(0, len(ds) - 1, cfg.max_train_frames).round().astype(int)]
     return ds

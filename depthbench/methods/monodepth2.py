@@ -112,7 +112,7 @@ class Monodepth2(Method):
 
         data = self.preamble(cfg)
         net = build_network(cfg.network)
-        train = training_set(data, cfg.data)
+        train = training_set(data, cfg.data, cache_mb=cfg.loop.cache_mb)
         task = _Monodepth2Task(cfg, net, ref=1)
         return train_and_evaluate(method=self.name, cfg=cfg, run_dir=run_dir, data=data, task=task, train_set=train,
                                   predictor=lambda: self.predictor(net, cfg), ablation=cfg.ablation,

@@ -202,6 +202,8 @@ class _SelfTuneTask:
         self.cfg, self.ref = cfg, ref
         self.nets = {"student": student, "head": head}
         self.teacher = teacher
+        self._teacher_cache: dict[tuple[int, int], torch.Tensor] = {}
+        self._teacher_cache_bytes = 0
 
     def modules(self):
         return self.nets
@@ -227,6 +229,34 @@ class _SelfTuneTask:
         with torch.set_grad_enabled(grad and torch.is_grad_enabled()):
             s = relative_inverse(student, images, student_size(self.cfg, student, size), gt_depth_m=gt_depth_m)
         return resize_images(s, size) if tuple(s.shape[-2:]) != size else s
+
+    def teacher_inverse(self, batch, size: tuple[int, int]) -> torch.Tensor:
+        """The frozen teacher's output for the batch's target frames at ``size``: (B, 1, H, W).
+
+        The teacher is frozen and sees the stored frame, so its output for a frame is the same in
+        every epoch: it is kept (up to ``loop.cache_mb``) under the frame's ``(sequence_id,
+        index)`` and a batch whose every target is kept is not passed through the teacher again.
+        A batch with any target missing goes through it whole, as without the cache, so every
+        output comes from a batch of the training batch size (a network's per-sample output does
+        not depend on the other samples of the batch on the CPUs measured; a backend that picks
+        its kernels by batch contents could differ in the last bits).
+        """
+        keys = None
+        if "sequence_id" in batch and "index" in batch:
+            keys = list(zip(batch["sequence_id"].tolist(), batch["index"].tolist(), strict=True))
+            kept = [self._teacher_cache.get(k) for k in keys]
+            if all(t is not None for t in kept):
+                return torch.stack(kept)
+        with torch.no_grad():
+            t_out = relative_inverse(self.teacher, batch["images"][:, self.ref], self.cfg.teacher.size,
+                                     gt_depth_m=batch.get("depth_m"))
+            t_out = resize_images(t_out, size)
+        budget = self.cfg.loop.cache_mb * 2**20
+        for k, t in zip(keys or [], t_out, strict=False):
+            if k not in self._teacher_cache and self._teacher_cache_bytes + t.nbytes <= budget:
+                self._teacher_cache[k] = t.clone()
+                self._teacher_cache_bytes += t.nbytes
+        return t_out
 
     def training_step(self, batch, step):
         cfg, lw, ref = self.cfg, self.cfg.loss, self.ref
@@ -254,10 +284,7 @@ class _SelfTuneTask:
             out["smooth"] = edge_aware_smoothness(disp, images[:, ref])
             total = total + lw.w_sm * out["smooth"]
         if lw.w_d > 0 and self.teacher is not None:
-            with torch.no_grad():
-                t_out = relative_inverse(self.teacher, images[:, ref], cfg.teacher.size,
-                                         gt_depth_m=batch.get("depth_m"))
-                t_out = resize_images(t_out, (H, W))
+            t_out = self.teacher_inverse(batch, (H, W))
             mine = d_tilde if cfg.teacher.space == "inverse" else depth
             out["distill"] = ssi_distillation_loss(mine, t_out, t_out > 0, trim=lw.ssi_trim, w_reg=lw.w_reg)
             total = total + lw.w_d * out["distill"]
@@ -381,7 +408,8 @@ class SelfTune(Method):
             head.set_statistics(*student_statistics(student, cfg, data.train))
         if teacher is not None:  # frozen, not one of the task's modules: placed here
             teacher = autocast_module(teacher.to(device), amp_dtype(cfg.loop.amp, device), device)
-        train = training_set(data, cfg.data, with_depth=oracle_student or oracle_teacher)
+        train = training_set(data, cfg.data, with_depth=oracle_student or oracle_teacher,
+                             cache_mb=cfg.loop.cache_mb)
         task = _SelfTuneTask(cfg, student, head, teacher, ref=1)
         fixed: dict = {}
         if cfg.norm.search and cfg.norm.learn_affine and not resume:

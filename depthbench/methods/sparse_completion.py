@@ -148,7 +148,7 @@ class SparseCompletion(Method):
 
         data = self.preamble(cfg)
         net = CompletionNet()
-        train = training_set(data, cfg.data, with_sparse=True)
+        train = training_set(data, cfg.data, with_sparse=True, cache_mb=cfg.loop.cache_mb)
         return train_and_evaluate(method=self.name, cfg=cfg, run_dir=run_dir, data=data,
                                   task=_CompletionTask(cfg, net), train_set=train,
                                   predictor=lambda: self.predictor(net, cfg), ablation=cfg.ablation,

@@ -66,6 +66,9 @@ class LoopConfig:
         device: ``auto`` (CUDA when available, else CPU), ``cpu``, ``cuda`` or ``cuda:N``.
         amp: mixed precision of the networks' forward passes: ``off``, ``bf16``, ``fp16`` or
             ``auto`` (bf16 on a GPU that supports it, off on a CPU).
+        cache_mb: MiB (per process) for each cache of what every epoch would compute again the
+            same: the training frames as read and resized, and a frozen teacher's outputs
+            (SelfTune); 0 keeps nothing.
     """
 
     epochs: int = 1
@@ -80,6 +83,7 @@ class LoopConfig:
     grad_clip: float = 0.0
     device: str = "auto"
     amp: str = "off"
+    cache_mb: int = 1024
 
     def __post_init__(self):
         for name in ("epochs", "batch_size", "log_every"):
@@ -87,6 +91,8 @@ class LoopConfig:
                 raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
         if self.lr <= 0:
             raise ValueError(f"lr must be > 0, got {self.lr}")
+        if self.cache_mb < 0:
+            raise ValueError(f"cache_mb must be >= 0, got {self.cache_mb}")
         check_device(self.device, "loop.device")
         if self.amp not in AMP_MODES:
             raise ValueError(f"loop.amp must be one of {', '.join(AMP_MODES)}, got {self.amp!r}")

@@ -472,7 +472,13 @@ def depth_bin_sums(pred: torch.Tensor, gt: torch.Tensor, protocol: EvalProtocol,
     # every pixel that counts nowhere (invalid, or outside every bin) goes to an extra last bin
     # that is dropped: the other bins add the same values in the same order as over the valid
     # pixels alone, without gathering them first
-    b = torch.bucketize(gv, edges, right=True) - 1
+    if k < 255:  # bin = (edges at or below gt) - 1, counted edge by edge: faster than a binary search
+        count = torch.zeros(gv.shape, dtype=torch.uint8, device=g.device)
+        for edge in edges.tolist():
+            count.add_(gv >= edge)
+        b = count.long() - 1
+    else:
+        b = torch.bucketize(gv, edges, right=True) - 1
     b = torch.where(v & (b >= 0) & (b < k), b, k)
     d = gv - pv
     th = torch.maximum(gv / pv, pv / gv)

@@ -37,8 +37,16 @@ def exposure_gain(tau: float, params, seed) -> float:
     return float(np.exp(params.exposure_log_std * total / np.sqrt(count / 2)))
 
 
+#: Pixels shaded at a time: the temporaries of one chunk stay in the CPU's cache.
+SHADE_CHUNK = 1 << 15
+
+
 def shade(world, buf, K, params) -> np.ndarray:
-    """(H, W, 3) float32 linear radiance of the visible surfaces (0 where there is none)."""
+    """(H, W, 3) float32 linear radiance of the visible surfaces (0 where there is none).
+
+    Works on chunks of :data:`SHADE_CHUNK` pixels with one array per vector component; every
+    pixel's arithmetic (each dot product summed x, y, z in order) does not depend on the chunking.
+    """
     H, W = buf.depth_m.shape
     flat_hit = np.isfinite(buf.depth_m).ravel()
     out = np.zeros((H * W, 3), np.float32)
@@ -50,39 +58,53 @@ def shade(world, buf, K, params) -> np.ndarray:
         a = a.reshape(H * W, ch) if ch > 1 else a.reshape(H * W)
         return a if idx is None else a[idx]
 
-    z = take(buf.depth_m, 1)
-    D = take(buf.dirs_world, 3)
-    n = take(buf.normal, 3)
-    mat = take(buf.material, 1)
-    uv = take(buf.uv_m, 2)
-    dn2 = np.einsum("ij,ij->i", D, D)
-    p = D * z[:, None]
-    p += buf.origin[None].astype(np.float32)
-    cos_view = np.abs(np.einsum("ij,ij->i", n, D)) / np.sqrt(dn2)
-    focal = np.float32(0.5 * (K[0, 0] + K[1, 1]))
-    footprint = z * dn2 / (focal * np.maximum(cos_view, np.float32(0.2)))
+    z, D, n = take(buf.depth_m, 1), take(buf.dirs_world, 3), take(buf.normal, 3)
+    mat, uv = take(buf.material, 1), take(buf.uv_m, 2)
+    view = {"focal": np.float32(0.5 * (K[0, 0] + K[1, 1])), "origin": buf.origin.astype(np.float32),
+            "lights": [(lp.astype(np.float32), (lc * world.light_norm).astype(np.float32))
+                       for lp, lc in zip(world.lights_pos, world.lights_rgb, strict=True)]}
+    radiance = np.empty((len(z), 3), np.float32)
+    for s in range(0, len(z), SHADE_CHUNK):
+        e = min(s + SHADE_CHUNK, len(z))
+        radiance[s:e] = _shade_points(world, params, view, z[s:e], D[s:e], n[s:e], mat[s:e], uv[s:e])
+    if idx is None:
+        return radiance.reshape(H, W, 3)
+    out[idx] = radiance
+    return out.reshape(H, W, 3)
+
+
+def _dot(a, b):
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+
+
+def _shade_points(world, params, view, z, D, n, mat, uv) -> np.ndarray:
+    """(P, 3) float32 radiance of P surface points: z (P,) depth, D (P, 3) ray directions (z = 1),
+    n (P, 3) normals, mat (P,) materials, uv (P, 2) surface coordinates in metres."""
+    Dc = [np.ascontiguousarray(D[:, k]) for k in range(3)]
+    nc = [np.ascontiguousarray(n[:, k]) for k in range(3)]
+    dn2 = _dot(Dc, Dc)
+    p = [Dc[k] * z + view["origin"][k] for k in range(3)]
+    cos_view = np.abs(_dot(nc, Dc)) / np.sqrt(dn2)
+    footprint = z * dn2 / (view["focal"] * np.maximum(cos_view, np.float32(0.2)))
     scale = world.mat_scale[mat]
     level = np.log2(np.maximum(footprint / scale, np.float32(1e-6))) + np.float32(params.lod_bias)
     tx = uv[:, 0] / scale + world.mat_offset[mat, 0]
     ty = world.mat_offset[mat, 1] - uv[:, 1] / scale
     albedo = world.atlas.sample(world.mat_tex[mat], tx, ty, level)
     albedo *= world.mat_tint[mat]
-    irr = np.full((len(z), 3), params.ambient, np.float32)
+    irr = [np.full(len(z), params.ambient, np.float32) for _ in range(3)]
     inv_falloff2 = np.float32(1.0 / world.light_falloff_m ** 2)
-    for lp, lc in zip(world.lights_pos, world.lights_rgb, strict=True):
-        L = lp[None].astype(np.float32) - p
-        d2 = np.einsum("ij,ij->i", L, L)
-        ndl = np.einsum("ij,ij->i", n, L)
+    for lp, lc in view["lights"]:
+        L = [lp[k] - p[k] for k in range(3)]
+        d2 = _dot(L, L)
+        ndl = _dot(nc, L)
         np.maximum(ndl, 0.0, out=ndl)
         w = ndl / (np.sqrt(d2) * (1.0 + d2 * inv_falloff2))
-        irr += w[:, None] * (lc * world.light_norm).astype(np.float32)[None]
-    albedo *= irr
+        for k in range(3):
+            irr[k] += w * lc[k]
+    albedo *= np.stack(irr, 1)
     albedo *= np.float32(world.brightness)
-    if idx is None:
-        out = albedo
-    else:
-        out[idx] = albedo
-    return out.reshape(H, W, 3)
+    return albedo
 
 
 def _checked_view(K, width, height) -> tuple[np.ndarray, int, int]:

@@ -520,19 +520,19 @@ def _screen_rects(corners: np.ndarray, R: np.ndarray, o: np.ndarray, K: np.ndarr
 
 
 def _write(buf: HitBuffers, sl, t, mask, mat, uv_a, uv_b, normal, moving: bool) -> None:
+    """The z-test: where ``mask`` and ``t`` is nearer than the buffer, write the hit (masked copies,
+    no gathering)."""
     zb = buf.depth_m[sl]
     closer = mask & (t < zb)
     if not closer.any():
         return
-    zb[closer] = t[closer]
-    mb = buf.material[sl]
-    mb[closer] = mat[closer] if isinstance(mat, np.ndarray) else mat
+    np.copyto(zb, t, where=closer)
+    np.copyto(buf.material[sl], mat, where=closer)
     uvb = buf.uv_m[sl]
-    uvb[closer, 0] = uv_a[closer]
-    uvb[closer, 1] = uv_b[closer]
-    nb = buf.normal[sl]
-    nb[closer] = normal[closer] if normal.ndim == 3 else normal
-    buf.moving[sl][closer] = moving
+    np.copyto(uvb[..., 0], uv_a, where=closer)
+    np.copyto(uvb[..., 1], uv_b, where=closer)
+    np.copyto(buf.normal[sl], normal, where=closer[..., None])
+    np.copyto(buf.moving[sl], moving, where=closer)
 
 
 def _hit_quad(buf, sl, o, c, u, v, n, half, mat, moving) -> None:
@@ -557,22 +557,25 @@ def _hit_box(buf, sl, o, c, R, half, mats, moving) -> None:
     Dl = D @ R.astype(np.float32)  # (h, w, 3) local directions (R^T d)
     ol = (R.T @ (o - c)).astype(np.float32)
     h = half.astype(np.float32)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        inv = 1.0 / Dl
-        t1 = (-h - ol) * inv
-        t2 = (h - ol) * inv
-    tmin = np.minimum(t1, t2)
-    tmax = np.maximum(t1, t2)
-    tmin = np.where(np.isnan(tmin), -np.inf, tmin)
-    tmax = np.where(np.isnan(tmax), np.inf, tmax)
-    tnear = tmin.max(-1)
-    tfar = tmax.min(-1)
+    # slab test per local axis k, one (h, w) array each
+    tmin, tmax = [], []
+    for k in range(3):
+        with np.errstate(divide="ignore", invalid="ignore"):
+            inv = 1.0 / Dl[..., k]
+            t1 = (-h[k] - ol[k]) * inv
+            t2 = (h[k] - ol[k]) * inv
+        lo, hi = np.minimum(t1, t2), np.maximum(t1, t2)
+        tmin.append(np.where(np.isnan(lo), -np.inf, lo))
+        tmax.append(np.where(np.isnan(hi), np.inf, hi))
+    tnear = np.maximum(np.maximum(tmin[0], tmin[1]), tmin[2])
+    tfar = np.minimum(np.minimum(tmax[0], tmax[1]), tmax[2])
     mask = (tnear <= tfar) & (tnear > NEAR_M)
     if not mask.any():
         return
-    axis = tmin.argmax(-1)
+    # the entry face: the first axis whose slab is entered last (argmax's first maximum)
+    axis = np.where(tmin[0] == tnear, 0, np.where(tmin[1] == tnear, 1, 2))
     pl = ol + tnear[..., None] * Dl
-    dsel = np.take_along_axis(Dl, axis[..., None], -1)[..., 0]
+    dsel = np.where(axis == 0, Dl[..., 0], np.where(axis == 1, Dl[..., 1], Dl[..., 2]))
     sgn = np.where(dsel > 0, -1.0, 1.0).astype(np.float32)
     normal = (R.astype(np.float32).T[axis]) * sgn[..., None]  # R[:, axis] for each pixel
     top = (axis == 2) & (sgn > 0)

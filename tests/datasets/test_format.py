@@ -7,6 +7,7 @@ import pickle
 import h5py
 import numpy as np
 import pytest
+import torch
 
 from depthbench.core.errors import FormatError, ShapeError
 from depthbench.datasets.format import FORMAT_NAME, Sequence, SequenceWriter, sequence_path
@@ -244,3 +245,25 @@ def test_add_sources_is_atomic_and_checked(small_sequence):
         add_sources(small_sequence, sparse={"short": SparseSource.from_frames([([], [])] * 2)})
     assert small_sequence.read_bytes() == before
     assert not small_sequence.with_name(small_sequence.name + ".partial").exists()
+
+
+@pytest.mark.parametrize("size", [None, (24, 32)])
+def test_frame_cache_gives_the_same_items_and_keeps_to_its_budget(small_sequence, size):
+    plain = SnippetDataset([small_sequence], pose_source="gt", with_depth=True, size=size)
+    cached = SnippetDataset([small_sequence], pose_source="gt", with_depth=True, size=size, cache_mb=1)
+    frame_bytes = (24 * 32 if size else 48 * 64) * 3
+    for _epoch in range(2):  # the second pass reads every frame from the cache
+        for k in range(len(plain)):
+            a, b = plain[k], cached[k]
+            assert a.keys() == b.keys()
+            for key in a:
+                assert torch.equal(a[key], b[key]), key
+    assert len(cached._frames) == 6 and cached._cached_bytes == 6 * frame_bytes  # each frame once
+    # a budget of two and a half frames keeps two; the others are read every time, the same
+    small = SnippetDataset([small_sequence], pose_source="gt", size=size, cache_mb=2.5 * frame_bytes / 2**20)
+    for k in range(len(plain)):
+        assert torch.equal(small[k]["images"], plain[k]["images"])
+    assert len(small._frames) == 2 and small._cached_bytes == 2 * frame_bytes
+    # a worker process gets the dataset without its cache
+    copy = pickle.loads(pickle.dumps(cached))
+    assert copy._frames == {} and copy._cached_bytes == 0 and torch.equal(copy[0]["images"], plain[0]["images"])

@@ -113,3 +113,48 @@ def test_predict_writes_npy_that_eval_reads_back(synthetic_root, tiny_checkpoint
     # the run scored the same predictions (at its working size; here the stored size) under "none"
     assert scored["n_frames"] == seq.num_frames
     assert scored["abs_rel"] == pytest.approx(read_run(run_dir).mean("abs_rel", "none"), rel=1e-3)
+
+
+def test_the_caches_save_teacher_passes_and_change_no_byte(synthetic_root, tiny_checkpoint, tmp_path, monkeypatch):
+    # loop.cache_mb keeps the training frames and the frozen teacher's outputs; with it a run
+    # passes fewer batches through the teacher and writes the same files as one without it
+    import torch
+
+    calls = []
+    original = _SelfTuneTask.teacher_inverse
+
+    def counted(self, batch, size):
+        before = self._teacher_cache_bytes
+        out = original(self, batch, size)
+        calls.append(self._teacher_cache_bytes == before and "sequence_id" in batch
+                     and all(k in self._teacher_cache for k in zip(batch["sequence_id"].tolist(),
+                                                                   batch["index"].tolist(), strict=True)))
+        return out
+
+    monkeypatch.setattr(_SelfTuneTask, "teacher_inverse", counted)
+    written = {}
+    for budget in (0, 64):
+        calls.clear()
+        cfg = tiny_config(synthetic_root, tiny_checkpoint, "loop.epochs=3", "norm.warmup_steps=0",
+                          f"loop.cache_mb={budget}")
+        SelfTune().run(cfg, tmp_path / f"run{budget}", progress=False)
+        written[budget] = {name: (tmp_path / f"run{budget}" / name).read_bytes()
+                           for name in ("frames.csv", "curves.csv", "depth_bins.csv")}
+        served = sum(calls)
+        assert len(calls) > 0 and (served == 0 if budget == 0 else served >= len(calls) // 3), (budget, calls)
+    assert written[0] == written[64]
+
+    # the budget is kept, and a batch without frame keys is always computed
+    cfg = tiny_config(synthetic_root, tiny_checkpoint, "loop.cache_mb=1")  # 1 MiB
+    student, head, teacher = SelfTune().build(cfg)
+    task = _SelfTuneTask(cfg, student, head, teacher, ref=1)
+    images = torch.rand(2, 3, 3, 32, 48)
+    batch = {"images": images, "sequence_id": torch.tensor([0, 0]), "index": torch.tensor([4, 5])}
+    first = task.teacher_inverse(batch, (32, 48))
+    assert len(task._teacher_cache) == 2 and task._teacher_cache_bytes == 2 * 32 * 48 * 4
+    assert torch.equal(task.teacher_inverse(batch, (32, 48)), first)
+    task.teacher_inverse({"images": images}, (32, 48))
+    assert len(task._teacher_cache) == 2
+    big = {"images": torch.rand(1, 3, 3, 512, 640), "sequence_id": torch.tensor([0]), "index": torch.tensor([9])}
+    task.teacher_inverse(big, (512, 640))  # 1.25 MiB: over the budget, not kept
+    assert len(task._teacher_cache) == 2

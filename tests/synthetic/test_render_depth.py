@@ -115,3 +115,48 @@ def test_depth_only_render_is_the_full_renders_depth():
         depth = seq.render_depth(i, K, 64, 48, rig.T_body_cam)
         full = seq.render(i, K, 64, 48, rig.T_body_cam, noise=False).depth_m
         assert depth.dtype == np.float32 and np.array_equal(depth, full) and (depth > 0).mean() > 0.5
+
+
+def _shade_reference(world, buf, K, params):
+    # the whole-image form with (P, 3) vectors and einsum dot products that shade() replaced
+    hit = np.isfinite(buf.depth_m).ravel()
+    z = buf.depth_m.ravel()[hit]
+    D, n = buf.dirs_world.reshape(-1, 3)[hit], buf.normal.reshape(-1, 3)[hit]
+    mat, uv = buf.material.ravel()[hit], buf.uv_m.reshape(-1, 2)[hit]
+    dn2 = np.einsum("ij,ij->i", D, D)
+    p = D * z[:, None] + buf.origin[None].astype(np.float32)
+    cos_view = np.abs(np.einsum("ij,ij->i", n, D)) / np.sqrt(dn2)
+    footprint = z * dn2 / (np.float32(0.5 * (K[0, 0] + K[1, 1])) * np.maximum(cos_view, np.float32(0.2)))
+    scale = world.mat_scale[mat]
+    level = np.log2(np.maximum(footprint / scale, np.float32(1e-6))) + np.float32(params.lod_bias)
+    albedo = world.atlas.sample(world.mat_tex[mat], uv[:, 0] / scale + world.mat_offset[mat, 0],
+                                world.mat_offset[mat, 1] - uv[:, 1] / scale, level) * world.mat_tint[mat]
+    irr = np.full((len(z), 3), params.ambient, np.float32)
+    for lp, lc in zip(world.lights_pos, world.lights_rgb, strict=True):
+        L = lp[None].astype(np.float32) - p
+        d2 = np.einsum("ij,ij->i", L, L)
+        ndl = np.maximum(np.einsum("ij,ij->i", n, L), 0.0)
+        w = ndl / (np.sqrt(d2) * (1.0 + d2 * np.float32(1.0 / world.light_falloff_m ** 2)))
+        irr += w[:, None] * (lc * world.light_norm).astype(np.float32)[None]
+    out = np.zeros((hit.size, 3), np.float32)
+    out[hit] = albedo * irr * np.float32(world.brightness)
+    return out.reshape(*buf.depth_m.shape, 3)
+
+
+@pytest.mark.parametrize("chunk", [7, 1 << 15])
+def test_shade_in_chunks_equals_the_whole_image_form_bit_for_bit(mav_seq, monkeypatch, chunk):
+    # the synthetic data (and every number of the demo) depend on these bits: the chunked,
+    # per-component form must not move one
+    from depthbench.synthetic import render
+
+    monkeypatch.setattr(render, "SHADE_CHUNK", chunk)
+    from depthbench.synthetic.rigs import rig_for
+
+    K_view = np.array([[60.0, 0.0, 39.5], [0.0, 60.0, 29.5], [0.0, 0.0, 1.0]])
+    for i in (0, 20, 40):
+        T = mav_seq.T_world_body[i] @ rig_for("euroc").T_body_cam
+        buf = mav_seq.world.raycast(T, K_view, 80, 60, moving=mav_seq._moving, tau=0.0)
+        assert np.isfinite(buf.depth_m).sum() > 0
+        got = render.shade(mav_seq.world, buf, K_view, mav_seq.spec.image)
+        want = _shade_reference(mav_seq.world, buf, K_view, mav_seq.spec.image)
+        np.testing.assert_array_equal(got.view(np.uint32), want.view(np.uint32))
