@@ -53,7 +53,7 @@ from depthbench.methods.selfsup import (
 )
 from depthbench.methods.training import LoopConfig, unwrap
 
-__all__ = ["SelfTune", "SelfTuneConfig", "NetConfig", "NormConfig", "LossConfig", "ABLATIONS"]
+__all__ = ["SelfTune", "SelfTuneConfig", "NetConfig", "NormConfig", "LossConfig", "ABLATIONS", "FrameCache"]
 
 
 @dataclass(frozen=True)
@@ -194,6 +194,40 @@ ABLATIONS: dict[str, list[str]] = {
 }
 
 
+class FrameCache:
+    """A frozen network's outputs per training frame, kept up to ``budget_mb`` MiB.
+
+    A frozen network that sees the stored frame gives the same output for it in every epoch, so
+    SelfTune keeps the frozen teacher's (and a frozen student's) outputs under the frame's
+    ``(sequence_id, frame index)``. A batch whose every frame is kept is served from here; a batch
+    with any frame missing goes through the network whole, as without the cache, so every output
+    comes from a batch of the training batch size. The outputs are then the uncached ones bit for
+    bit wherever a network's per-sample output does not depend on the other samples of its batch,
+    as measured on the CPUs here (a backend that chose its kernels by a batch's contents could
+    differ in the last bits; ``loop.cache_mb=0`` turns the cache off).
+    """
+
+    def __init__(self, budget_mb: float):
+        self.budget = int(budget_mb * 2**20)
+        self.kept: dict[tuple[int, int], torch.Tensor] = {}
+        self.nbytes = 0
+
+    def lookup(self, keys: list[tuple[int, int]] | None) -> torch.Tensor | None:
+        """The kept outputs of ``keys`` stacked (N, ...), or None unless every one is kept."""
+        if not keys or not self.kept:
+            return None
+        rows = [self.kept.get(k) for k in keys]
+        return torch.stack(rows) if all(r is not None for r in rows) else None
+
+    def keep(self, keys: list[tuple[int, int]] | None, out: torch.Tensor) -> None:
+        """Keep the rows of ``out`` (N, ...) under ``keys`` (N) that are not kept yet, while the
+        budget allows."""
+        for k, row in zip(keys or [], out, strict=False):
+            if k not in self.kept and self.nbytes + row.nbytes <= self.budget:
+                self.kept[k] = row.detach().clone()
+                self.nbytes += row.nbytes
+
+
 class _SelfTuneTask:
     """The training step of SelfTune (see the module docstring)."""
 
@@ -202,8 +236,9 @@ class _SelfTuneTask:
         self.cfg, self.ref = cfg, ref
         self.nets = {"student": student, "head": head}
         self.teacher = teacher
-        self._teacher_cache: dict[tuple[int, int], torch.Tensor] = {}
-        self._teacher_cache_bytes = 0
+        # the frozen networks' outputs per training frame (see FrameCache)
+        self.teacher_cache = FrameCache(cfg.loop.cache_mb)
+        self.student_cache = FrameCache(cfg.loop.cache_mb if cfg.student.freeze else 0)
 
     def modules(self):
         return self.nets
@@ -218,44 +253,50 @@ class _SelfTuneTask:
             groups.append({"params": affine, "lr": self.cfg.norm.affine_lr})
         return groups
 
+    def frame_keys(self, batch, *, every_frame: bool = False) -> list[tuple[int, int]] | None:
+        """``(sequence_id, frame index)`` of the batch's target frames, or of every frame of its
+        snippets in ``images.reshape(B * S)`` order (snippets t - k, t, t + k, k = ``data.frame_step``);
+        None for a batch without frame indices."""
+        if "sequence_id" not in batch or "index" not in batch:
+            return None
+        targets = list(zip(batch["sequence_id"].tolist(), batch["index"].tolist(), strict=True))
+        if not every_frame:
+            return targets
+        step, S = self.cfg.data.frame_step, batch["images"].shape[1]
+        return [(sid, i + (j - self.ref) * step) for sid, i in targets for j in range(S)]
+
     def student_inverse(self, images: torch.Tensor, size: tuple[int, int], *, grad: bool = True,
-                        gt_depth_m: torch.Tensor | None = None) -> torch.Tensor:
+                        gt_depth_m: torch.Tensor | None = None,
+                        keys: list[tuple[int, int]] | None = None) -> torch.Tensor:
         """(B, 3, H, W) -> the student's relative inverse depth upsampled to (B, 1, H, W)
-        (``gt_depth_m`` (B, 1, H, W) metres: for an oracle student)."""
+        (``gt_depth_m`` (B, 1, H, W) metres: for an oracle student). A frozen student's outputs
+        are kept per frame under ``keys`` (:meth:`frame_keys`; see :class:`FrameCache`)."""
         student = self.nets["student"]
         grad = grad and not self.cfg.student.freeze
         if self.cfg.student.freeze:
             student.eval()  # frozen: batch-norm statistics stay as loaded
+            kept = self.student_cache.lookup(keys)
+            if kept is not None:
+                return kept
         with torch.set_grad_enabled(grad and torch.is_grad_enabled()):
             s = relative_inverse(student, images, student_size(self.cfg, student, size), gt_depth_m=gt_depth_m)
-        return resize_images(s, size) if tuple(s.shape[-2:]) != size else s
+            s = resize_images(s, size) if tuple(s.shape[-2:]) != size else s
+        if self.cfg.student.freeze:
+            self.student_cache.keep(keys, s)
+        return s
 
     def teacher_inverse(self, batch, size: tuple[int, int]) -> torch.Tensor:
-        """The frozen teacher's output for the batch's target frames at ``size``: (B, 1, H, W).
-
-        The teacher is frozen and sees the stored frame, so its output for a frame is the same in
-        every epoch: it is kept (up to ``loop.cache_mb``) under the frame's ``(sequence_id,
-        index)`` and a batch whose every target is kept is not passed through the teacher again.
-        A batch with any target missing goes through it whole, as without the cache, so every
-        output comes from a batch of the training batch size (a network's per-sample output does
-        not depend on the other samples of the batch on the CPUs measured; a backend that picks
-        its kernels by batch contents could differ in the last bits).
-        """
-        keys = None
-        if "sequence_id" in batch and "index" in batch:
-            keys = list(zip(batch["sequence_id"].tolist(), batch["index"].tolist(), strict=True))
-            kept = [self._teacher_cache.get(k) for k in keys]
-            if all(t is not None for t in kept):
-                return torch.stack(kept)
+        """The frozen teacher's output for the batch's target frames at ``size``: (B, 1, H, W),
+        kept per frame (see :class:`FrameCache`)."""
+        keys = self.frame_keys(batch)
+        kept = self.teacher_cache.lookup(keys)
+        if kept is not None:
+            return kept
         with torch.no_grad():
             t_out = relative_inverse(self.teacher, batch["images"][:, self.ref], self.cfg.teacher.size,
                                      gt_depth_m=batch.get("depth_m"))
             t_out = resize_images(t_out, size)
-        budget = self.cfg.loop.cache_mb * 2**20
-        for k, t in zip(keys or [], t_out, strict=False):
-            if k not in self._teacher_cache and self._teacher_cache_bytes + t.nbytes <= budget:
-                self._teacher_cache[k] = t.clone()
-                self._teacher_cache_bytes += t.nbytes
+        self.teacher_cache.keep(keys, t_out)
         return t_out
 
     def training_step(self, batch, step):
@@ -267,7 +308,8 @@ class _SelfTuneTask:
         warm = step < cfg.norm.warmup_steps and cfg.norm.learn_affine
         need_sources = lw.w_c > 0
         frames = images.reshape(B * S, 3, H, W) if need_sources else images[:, ref]
-        s = self.student_inverse(frames, (H, W), grad=not warm, gt_depth_m=batch.get("depth_m"))
+        s = self.student_inverse(frames, (H, W), grad=not warm, gt_depth_m=batch.get("depth_m"),
+                                 keys=self.frame_keys(batch, every_frame=need_sources))
         d_tilde, disp, depth = self.nets["head"](s)
         if need_sources:
             d_tilde, disp, depth = (x.reshape(B, S, 1, H, W) for x in (d_tilde, disp, depth))
@@ -346,7 +388,8 @@ def _search_head(task: _SelfTuneTask, train, cfg: SelfTuneConfig, device) -> dic
             batch = {k: v.to(device) if isinstance(v, torch.Tensor) else v for k, v in batch.items()}
             images = batch["images"]
             H, W = images.shape[-2:]
-            s = task.student_inverse(images[:, task.ref], (H, W), grad=False, gt_depth_m=batch.get("depth_m"))
+            s = task.student_inverse(images[:, task.ref], (H, W), grad=False, gt_depth_m=batch.get("depth_m"),
+                                     keys=task.frame_keys(batch))
             batch["d_tilde"] = head.normalise(s)
             batch["T_src_tgt"] = relative_poses(batch["T_world_cam"], task.ref)
             # what does not depend on depth is computed once for all the grid's points

@@ -115,46 +115,42 @@ def test_predict_writes_npy_that_eval_reads_back(synthetic_root, tiny_checkpoint
     assert scored["abs_rel"] == pytest.approx(read_run(run_dir).mean("abs_rel", "none"), rel=1e-3)
 
 
-def test_the_caches_save_teacher_passes_and_change_no_byte(synthetic_root, tiny_checkpoint, tmp_path, monkeypatch):
-    # loop.cache_mb keeps the training frames and the frozen teacher's outputs; with it a run
-    # passes fewer batches through the teacher and writes the same files as one without it
+def test_the_caches_save_network_passes_and_change_no_byte(synthetic_root, tiny_checkpoint, tmp_path, monkeypatch):
+    # loop.cache_mb keeps the training frames and the frozen networks' outputs; with it a run
+    # passes fewer batches through them and writes the same files as one without it
     import torch
 
-    calls = []
-    original = _SelfTuneTask.teacher_inverse
+    from depthbench.methods import selftune
 
-    def counted(self, batch, size):
-        before = self._teacher_cache_bytes
-        out = original(self, batch, size)
-        calls.append(self._teacher_cache_bytes == before and "sequence_id" in batch
-                     and all(k in self._teacher_cache for k in zip(batch["sequence_id"].tolist(),
-                                                                   batch["index"].tolist(), strict=True)))
+    served = []
+    lookup = selftune.FrameCache.lookup
+
+    def counted(self, keys):
+        out = lookup(self, keys)
+        served.append(out is not None)
         return out
 
-    monkeypatch.setattr(_SelfTuneTask, "teacher_inverse", counted)
-    written = {}
-    for budget in (0, 64):
-        calls.clear()
-        cfg = tiny_config(synthetic_root, tiny_checkpoint, "loop.epochs=3", "norm.warmup_steps=0",
-                          f"loop.cache_mb={budget}")
-        SelfTune().run(cfg, tmp_path / f"run{budget}", progress=False)
-        written[budget] = {name: (tmp_path / f"run{budget}" / name).read_bytes()
-                           for name in ("frames.csv", "curves.csv", "depth_bins.csv")}
-        served = sum(calls)
-        assert len(calls) > 0 and (served == 0 if budget == 0 else served >= len(calls) // 3), (budget, calls)
-    assert written[0] == written[64]
+    monkeypatch.setattr(selftune.FrameCache, "lookup", counted)
+    for ablation, extra in (("full", ["norm.warmup_steps=0"]), ("ladder-C", [])):  # frozen teacher, frozen student
+        written = {}
+        for budget in (0, 64):
+            served.clear()
+            cfg = tiny_config(synthetic_root, tiny_checkpoint, "loop.epochs=3", f"loop.cache_mb={budget}", *extra,
+                              ablation=ablation)
+            run_dir = tmp_path / f"{ablation}{budget}"
+            SelfTune().run(cfg, run_dir, progress=False)
+            written[budget] = {name: (run_dir / name).read_bytes()
+                               for name in ("frames.csv", "curves.csv", "depth_bins.csv")}
+            assert len(served) > 0 and (sum(served) == 0 if budget == 0 else sum(served) >= len(served) // 3)
+        assert written[0] == written[64], ablation
 
-    # the budget is kept, and a batch without frame keys is always computed
-    cfg = tiny_config(synthetic_root, tiny_checkpoint, "loop.cache_mb=1")  # 1 MiB
-    student, head, teacher = SelfTune().build(cfg)
-    task = _SelfTuneTask(cfg, student, head, teacher, ref=1)
-    images = torch.rand(2, 3, 3, 32, 48)
-    batch = {"images": images, "sequence_id": torch.tensor([0, 0]), "index": torch.tensor([4, 5])}
-    first = task.teacher_inverse(batch, (32, 48))
-    assert len(task._teacher_cache) == 2 and task._teacher_cache_bytes == 2 * 32 * 48 * 4
-    assert torch.equal(task.teacher_inverse(batch, (32, 48)), first)
-    task.teacher_inverse({"images": images}, (32, 48))
-    assert len(task._teacher_cache) == 2
-    big = {"images": torch.rand(1, 3, 3, 512, 640), "sequence_id": torch.tensor([0]), "index": torch.tensor([9])}
-    task.teacher_inverse(big, (512, 640))  # 1.25 MiB: over the budget, not kept
-    assert len(task._teacher_cache) == 2
+    # the budget is kept, outputs come back as computed, a batch without frame indices is computed
+    cache = selftune.FrameCache(1)  # 1 MiB
+    keys = [(0, 4), (0, 5)]
+    out = torch.rand(2, 1, 32, 48)
+    cache.keep(keys, out)
+    assert cache.nbytes == 2 * 32 * 48 * 4 and torch.equal(cache.lookup(keys), out)
+    assert cache.lookup([(0, 4), (0, 6)]) is None and cache.lookup(None) is None
+    cache.keep([(0, 9)], torch.rand(1, 1, 512, 640))  # 1.25 MiB: over the budget, not kept
+    assert list(cache.kept) == keys
+    assert selftune.FrameCache(0).lookup(keys) is None
