@@ -7,6 +7,8 @@ input 128 x 192, batch 4, snippets t-1, t, t+1) or the paper's with ``--paper``:
 - the unavoidable network passes alone: teacher forward on the target frames, student forward
   and backward on the frames L_c needs (all three);
 - a Monodepth2-style step with the same student, size and batch (photometric + smoothness only);
+- the SelfTune step of a later epoch, the frozen teacher's outputs kept (``loop.cache_mb``), against
+  the passes it cannot avoid then (the student's forward and backward);
 - student inference frames/s at 256 x 384.
 
 Target: the SelfTune step within 1.25x of its unavoidable network passes.
@@ -114,15 +116,37 @@ def main() -> None:
         loss.backward()
         opt.step()
 
-    # the three timings interleaved round by round (a shared machine's speed drifts within a
-    # minute): each figure is the median over rounds, the ratio the median of per-round ratios
-    rounds = {"step": [], "nets": [], "md2": []}
+    # a later epoch: the batch's frames carry their indices and the teacher's outputs are kept
+    kept_task = _SelfTuneTask(cfg, task.nets["student"], head, teacher, ref=1)
+    keyed = {**batch, "sequence_id": torch.zeros(B, dtype=torch.int64), "index": torch.arange(B)}
+    kept_task.teacher_inverse(keyed, (H, W))
+
+    def kept_step():
+        loss = kept_task.training_step(keyed, step=10**6)["loss"]
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+
+    def student_passes():
+        s = task.nets["student"](resize_images(frames, cfg.student.size))
+        opt.zero_grad()
+        s.mean().backward()
+        opt.step()
+
+    # the timings interleaved round by round (a shared machine's speed drifts within a minute):
+    # each figure is the median over rounds, a ratio the median of per-round ratios
+    timings = {"step": selftune_step, "nets": network_passes, "md2": monodepth2_step, "kept": kept_step,
+               "student": student_passes}
+    rounds = {k: [] for k in timings}
     for _ in range(args.rounds):
-        rounds["step"].append(timed(selftune_step, args.steps, device))
-        rounds["nets"].append(timed(network_passes, args.steps, device))
-        rounds["md2"].append(timed(monodepth2_step, args.steps, device))
-    t_step, t_nets, t_md2 = (statistics.median(rounds[k]) for k in ("step", "nets", "md2"))
-    ratio = statistics.median(a / b for a, b in zip(rounds["step"], rounds["nets"], strict=True))
+        for k, fn in timings.items():
+            rounds[k].append(timed(fn, args.steps, device))
+    t_step, t_nets, t_md2, t_kept, t_student = (statistics.median(rounds[k]) for k in timings)
+
+    def ratio_of(a, b):
+        return statistics.median(x / y for x, y in zip(rounds[a], rounds[b], strict=True))
+
+    ratio, ratio_kept = ratio_of("step", "nets"), ratio_of("kept", "student")
     student.eval()
     x = torch.rand(1, 3, 256, 384, device=device)
     with torch.no_grad():
@@ -137,6 +161,8 @@ def main() -> None:
     print(f"Monodepth2-style step (same net)   {t_md2 * 1000:8.1f} ms")
     print(f"ratio SelfTune / network passes    {ratio:8.2f}x   (target <= 1.25x; median of {args.rounds} "
           "interleaved rounds)")
+    print(f"SelfTune step, teacher output kept {t_kept * 1000:8.1f} ms   (a later epoch: loop.cache_mb)")
+    print(f"its passes (student fwd + bwd)     {t_student * 1000:8.1f} ms   ratio {ratio_kept:.2f}x")
     print(f"student inference at 256x384       {1.0 / t_inf:8.1f} frames/s")
 
 

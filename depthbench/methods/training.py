@@ -421,10 +421,13 @@ def fit(
                                               shuffle=True, seed=config.seed, drop_last=True)
     else:
         sampler = _EpochSampler(len(dataset), config.seed)
+    # workers that keep a frame cache (SnippetDataset's cache_mb) live for the whole run, so that
+    # what they kept serves the later epochs
+    keeps = config.num_workers > 0 and getattr(dataset, "cache_bytes", 0) > 0
     loader = DataLoader(dataset, batch_size=config.batch_size, sampler=sampler,
                         drop_last=len(dataset) >= config.batch_size,
                         num_workers=config.num_workers, worker_init_fn=_worker_init,
-                        persistent_workers=False, pin_memory=ctx.device.type == "cuda")
+                        persistent_workers=keeps, pin_memory=ctx.device.type == "cuda")
 
     start_epoch, step = 0, 0
     if resume:

@@ -143,6 +143,10 @@ def test_the_caches_save_network_passes_and_change_no_byte(synthetic_root, tiny_
                                for name in ("frames.csv", "curves.csv", "depth_bins.csv")}
             assert len(served) > 0 and (sum(served) == 0 if budget == 0 else sum(served) >= len(served) // 3)
         assert written[0] == written[64], ablation
+    # a data-loading worker keeps its frames for the whole run (persistent): the same bytes again
+    cfg = tiny_config(synthetic_root, tiny_checkpoint, "loop.epochs=3", "loop.num_workers=1", ablation="ladder-C")
+    SelfTune().run(cfg, tmp_path / "workers", progress=False)
+    assert {name: (tmp_path / "workers" / name).read_bytes() for name in written[64]} == written[64]
 
     # the budget is kept, outputs come back as computed, a batch without frame indices is computed
     cache = selftune.FrameCache(1)  # 1 MiB

@@ -56,7 +56,9 @@ def sensor_depth_mm(
         disparity = np.where(valid, fx_px * baseline_m / np.maximum(z, 1e-6), 0.0).astype(np.float32)
         shadow = np.zeros_like(valid)
         width = z.shape[1]
-        for k in range(1, min(max_shadow_px, width - 1) + 1):
+        # no two pixels differ by more than the disparity's span, so no wider band can exist
+        span = float(disparity.max() - disparity.min()) if disparity.size else 0.0
+        for k in range(1, min(max_shadow_px, width - 1, int(np.floor(span))) + 1):
             # a pixel k columns to the right with k more pixels of disparity hides this one from the
             # second imager
             shadow[:, :-k] |= (disparity[:, k:] - disparity[:, :-k]) > k
