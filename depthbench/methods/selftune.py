@@ -222,7 +222,9 @@ class FrameCache:
     def keep(self, keys: list[tuple[int, int]] | None, out: torch.Tensor) -> None:
         """Keep the rows of ``out`` (N, ...) under ``keys`` (N) that are not kept yet, while the
         budget allows."""
-        for k, row in zip(keys or [], out, strict=False):
+        if keys is None:
+            return
+        for k, row in zip(keys, out, strict=True):
             if k not in self.kept and self.nbytes + row.nbytes <= self.budget:
                 self.kept[k] = row.detach().clone()
                 self.nbytes += row.nbytes
@@ -388,8 +390,10 @@ def _search_head(task: _SelfTuneTask, train, cfg: SelfTuneConfig, device) -> dic
             batch = {k: v.to(device) if isinstance(v, torch.Tensor) else v for k, v in batch.items()}
             images = batch["images"]
             H, W = images.shape[-2:]
+            # a frozen student's outputs are kept only from batches of the training batch size
+            full = images.shape[0] == cfg.loop.batch_size
             s = task.student_inverse(images[:, task.ref], (H, W), grad=False, gt_depth_m=batch.get("depth_m"),
-                                     keys=task.frame_keys(batch))
+                                     keys=task.frame_keys(batch) if full else None)
             batch["d_tilde"] = head.normalise(s)
             batch["T_src_tgt"] = relative_poses(batch["T_world_cam"], task.ref)
             # what does not depend on depth is computed once for all the grid's points
