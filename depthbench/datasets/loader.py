@@ -126,7 +126,8 @@ class SnippetDataset(Dataset):
         return cv2.resize(im, (nw, nh), interpolation=interp).reshape(nh, nw, -1)
 
     def _images(self, sid: int, frames: np.ndarray) -> np.ndarray:
-        """(S, H, W, C) uint8 frames of sequence ``sid`` at ``size``, through the frame cache."""
+        """(S, H, W, C) uint8 frames of sequence ``sid`` at ``size``: kept ones from the frame cache,
+        the others read (in one call) and resized, and kept while the budget allows."""
         seq = self.sequences[sid]
         missing = [int(j) for j in frames if (sid, int(j)) not in self._frames]
         read = dict(zip(missing, seq.read_images(missing), strict=True)) if missing else {}
@@ -146,17 +147,14 @@ class SnippetDataset(Dataset):
     def __getitem__(self, k: int) -> dict[str, torch.Tensor]:
         sid, i = (int(x) for x in self.items[k])
         seq = self.sequences[sid]
-        cached = self.cache_bytes > 0
         snip = seq.snippet(i, self.offsets, pose_source=self.pose_source, sparse_source=self.sparse_source,
-                           with_depth=self.with_depth, with_images=not cached)
-        images_np = self._images(sid, i + np.asarray(self.offsets)) if cached else snip.images
+                           with_depth=self.with_depth, with_images=False)
+        images_np = self._images(sid, i + np.asarray(self.offsets))  # at ``size`` already
         K, depth = snip.K, snip.depth_m
         h, w = seq.height, seq.width
         uv = snip.sparse_uv
         if self.size is not None and self.size != (h, w):
             nh, nw = self.size
-            if not cached:
-                images_np = np.stack([self._resized(im) for im in images_np])
             K = resize_intrinsics(K, (h, w), (nh, nw))
             if depth is not None:
                 depth = cv2.resize(depth, (nw, nh), interpolation=cv2.INTER_NEAREST)
