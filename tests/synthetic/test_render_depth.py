@@ -117,37 +117,12 @@ def test_depth_only_render_is_the_full_renders_depth():
         assert depth.dtype == np.float32 and np.array_equal(depth, full) and (depth > 0).mean() > 0.5
 
 
-def _shade_reference(world, buf, K, params):
-    # the whole-image form with (P, 3) vectors and einsum dot products that shade() replaced
-    hit = np.isfinite(buf.depth_m).ravel()
-    z = buf.depth_m.ravel()[hit]
-    D, n = buf.dirs_world.reshape(-1, 3)[hit], buf.normal.reshape(-1, 3)[hit]
-    mat, uv = buf.material.ravel()[hit], buf.uv_m.reshape(-1, 2)[hit]
-    dn2 = np.einsum("ij,ij->i", D, D)
-    p = D * z[:, None] + buf.origin[None].astype(np.float32)
-    cos_view = np.abs(np.einsum("ij,ij->i", n, D)) / np.sqrt(dn2)
-    footprint = z * dn2 / (np.float32(0.5 * (K[0, 0] + K[1, 1])) * np.maximum(cos_view, np.float32(0.2)))
-    scale = world.mat_scale[mat]
-    level = np.log2(np.maximum(footprint / scale, np.float32(1e-6))) + np.float32(params.lod_bias)
-    albedo = world.atlas.sample(world.mat_tex[mat], uv[:, 0] / scale + world.mat_offset[mat, 0],
-                                world.mat_offset[mat, 1] - uv[:, 1] / scale, level) * world.mat_tint[mat]
-    irr = np.full((len(z), 3), params.ambient, np.float32)
-    for lp, lc in zip(world.lights_pos, world.lights_rgb, strict=True):
-        L = lp[None].astype(np.float32) - p
-        d2 = np.einsum("ij,ij->i", L, L)
-        ndl = np.maximum(np.einsum("ij,ij->i", n, L), 0.0)
-        w = ndl / (np.sqrt(d2) * (1.0 + d2 * np.float32(1.0 / world.light_falloff_m ** 2)))
-        irr += w[:, None] * (lc * world.light_norm).astype(np.float32)[None]
-    out = np.zeros((hit.size, 3), np.float32)
-    out[hit] = albedo * irr * np.float32(world.brightness)
-    return out.reshape(*buf.depth_m.shape, 3)
-
-
 @pytest.mark.parametrize("chunk", [7, 1 << 15])
 def test_shade_in_chunks_equals_the_whole_image_form_bit_for_bit(mav_seq, monkeypatch, chunk):
     # the synthetic data (and every number of the demo) depend on these bits: the chunked,
     # per-component form must not move one
     from depthbench.synthetic import render
+    from depthbench.synthetic.reference import shade_rows
 
     monkeypatch.setattr(render, "SHADE_CHUNK", chunk)
     from depthbench.synthetic.rigs import rig_for
@@ -158,5 +133,43 @@ def test_shade_in_chunks_equals_the_whole_image_form_bit_for_bit(mav_seq, monkey
         buf = mav_seq.world.raycast(T, K_view, 80, 60, moving=mav_seq._moving, tau=0.0)
         assert np.isfinite(buf.depth_m).sum() > 0
         got = render.shade(mav_seq.world, buf, K_view, mav_seq.spec.image)
-        want = _shade_reference(mav_seq.world, buf, K_view, mav_seq.spec.image)
+        want = shade_rows(mav_seq.world, buf, K_view, mav_seq.spec.image)
         np.testing.assert_array_equal(got.view(np.uint32), want.view(np.uint32))
+
+
+@pytest.mark.parametrize("dataset", ["euroc", "openloris"])
+def test_ray_cast_and_render_equal_the_reference_forms_bit_for_bit(dataset, monkeypatch):
+    # masked copies in the z-test and the per-axis slab test must write the buffers (and the
+    # images) that the gathering, row-reduced forms wrote, boxes and moving objects included
+    from dataclasses import replace
+
+    from depthbench.synthetic import scene
+    from depthbench.synthetic.reference import reference_forms
+    from depthbench.synthetic.rigs import rig_for
+    from depthbench.synthetic.sequence import SyntheticSequence, sequence_specs
+
+    box_pixels = []
+    hit_box = scene._hit_box
+
+    def counted(buf, sl, *args):  # how many pixels the fast slab test wrote
+        before = buf.depth_m[sl].copy()
+        hit_box(buf, sl, *args)
+        box_pixels.append(int((buf.depth_m[sl] != before).sum()))
+
+    monkeypatch.setattr(scene, "_hit_box", counted)
+    spec = sequence_specs(dataset, "tiny")[0]
+    seq = SyntheticSequence(replace(spec, duration_s=30 / spec.camera_rate_hz))
+    rig = rig_for(dataset)
+    K = rig.K_at(80, 60)
+    for i in (0, 14, 29):
+        T = seq.T_world_body[i] @ rig.T_body_cam
+        fast = seq.world.raycast(T, K, 80, 60, moving=seq._moving, tau=float(i))
+        fast_image = seq.render(i, K, 80, 60, rig.T_body_cam).image
+        with reference_forms():
+            slow = seq.world.raycast(T, K, 80, 60, moving=seq._moving, tau=float(i))
+            slow_image = seq.render(i, K, 80, 60, rig.T_body_cam).image
+        for name in ("depth_m", "material", "uv_m", "normal", "moving"):
+            a, b = getattr(fast, name), getattr(slow, name)
+            assert a.dtype == b.dtype and a.tobytes() == b.tobytes(), name
+        np.testing.assert_array_equal(fast_image, slow_image)
+    assert sum(box_pixels) > 100  # the slab test was exercised
