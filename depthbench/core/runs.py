@@ -34,6 +34,7 @@ import platform
 import re
 import shutil
 import subprocess
+import sys
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from importlib import metadata
@@ -61,6 +62,8 @@ __all__ = [
     "read_runs",
     "validate_summary",
     "environment_info",
+    "machine_info",
+    "machine_kind",
     "run_id_for",
     "run_id_of",
     "claim_run_dir",
@@ -129,8 +132,45 @@ def _safe(name: str) -> str:
     return re.sub(r"[^A-Za-z0-9.=-]+", "-", str(name)).strip("-") or "x"
 
 
+def machine_info() -> dict[str, str | None]:
+    """The machine kind a run's floats depend on beyond the code and the packages.
+
+    The same code and inputs give the same bits only on the same kind: torch's kernels (and
+    oneDNN's and MKL's) pick their vector code by the CPU, and the order of a vectorised sum
+    changes its last bits, which training then amplifies. Returns ``arch`` (``platform.machine()``),
+    ``cpu`` (the CPU model, None where the system does not say) and ``torch_cpu_capability`` (the
+    instruction set torch's CPU kernels dispatch to, e.g. ``AVX2``; None where torch is not
+    loaded: this never imports it).
+    """
+    cpu = None
+    with contextlib.suppress(OSError, UnicodeDecodeError):
+        for line in Path("/proc/cpuinfo").read_text(encoding="utf-8").splitlines():
+            key, _, value = line.partition(":")
+            if key.strip() == "model name" and value.strip():
+                cpu = value.strip()
+                break
+    cpu = cpu or platform.processor() or None
+    capability = None
+    if "torch" in sys.modules:
+        import torch.backends.cpu
+
+        with contextlib.suppress(AttributeError, RuntimeError):
+            capability = str(torch.backends.cpu.get_cpu_capability())
+    return {"arch": platform.machine() or None, "cpu": cpu, "torch_cpu_capability": capability}
+
+
+def machine_kind(summary: Mapping[str, Any]) -> str:
+    """One line naming a run summary's machine kind (``unknown`` for a run that did not record it)."""
+    m = summary.get("machine")
+    if not isinstance(m, Mapping):
+        return "unknown"
+    parts = [str(m[k]) for k in ("cpu", "arch", "torch_cpu_capability") if m.get(k)]
+    return ", ".join(parts) or "unknown"
+
+
 def environment_info() -> dict[str, Any]:
-    """The git commit of the depthbench source (None outside a checkout) and package versions."""
+    """The git commit of the depthbench source (None outside a checkout), package versions and
+    the machine kind (:func:`machine_info`)."""
     here = Path(__file__).resolve().parent
     commit = dirty = None
     with contextlib.suppress(OSError, subprocess.SubprocessError):
@@ -144,7 +184,7 @@ def environment_info() -> dict[str, Any]:
     for package in ("depthbench", "numpy", "torch", "pyyaml", "h5py", "pandas", "matplotlib"):
         with contextlib.suppress(metadata.PackageNotFoundError):
             versions[package] = metadata.version(package)
-    return {"git_commit": commit, "git_dirty": dirty, "versions": versions}
+    return {"git_commit": commit, "git_dirty": dirty, "versions": versions, "machine": machine_info()}
 
 
 def _jsonable(obj: Any) -> Any:

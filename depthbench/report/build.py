@@ -22,7 +22,7 @@ from pathlib import Path
 
 from depthbench.core.errors import InputError
 from depthbench.core.io import partial_name, replace_dir, write_text_atomic
-from depthbench.core.runs import DEFAULT_ABLATION, Run, read_runs
+from depthbench.core.runs import DEFAULT_ABLATION, Run, machine_kind, read_runs
 from depthbench.report import figures
 from depthbench.report.names import TEACHER_DEPTH, is_ladder, slug
 from depthbench.report.tables import (
@@ -123,19 +123,24 @@ def _few(names: list[str], n: int = 3) -> str:
 
 
 def provenance_warnings(runs: list[Run]) -> tuple[list[str], dict]:
-    """Warning lines (runs of several commits, a modified working tree) and the manifest's
-    ``provenance`` field."""
+    """Warning lines (runs of several commits or machine kinds, a modified working tree) and the
+    manifest's ``provenance`` field (run ids by commit and by machine kind)."""
     commits: dict[str, list[str]] = {}
+    machines: dict[str, list[str]] = {}
     for r in sorted(runs, key=lambda r: r.run_id):
         commits.setdefault(str(r.summary.get("git_commit") or "unknown"), []).append(r.run_id)
+        machines.setdefault(machine_kind(r.summary), []).append(r.run_id)
     dirty = sorted(r.run_id for r in runs if r.summary.get("git_dirty"))
     warnings = []
     if len(commits) > 1:
         warnings.append(f"the runs come from {len(commits)} source versions: "
                         + ", ".join(f"{c[:12]} ({len(ids)} run(s))" for c, ids in sorted(commits.items())))
+    if len(machines) > 1:
+        warnings.append(f"the runs come from {len(machines)} machine kinds (their last digits differ): "
+                        + "; ".join(f"{m} ({len(ids)} run(s))" for m, ids in sorted(machines.items())))
     if dirty:
         warnings.append(f"{len(dirty)} run(s) were made from a modified working tree (git_dirty): {_few(dirty)}")
-    return warnings, {"git_commits": commits, "dirty_runs": dirty, "warnings": warnings}
+    return warnings, {"git_commits": commits, "machines": machines, "dirty_runs": dirty, "warnings": warnings}
 
 
 def build_report(runs_dir: str | os.PathLike, out_dir: str | os.PathLike, *, figures_on: bool = True,

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import platform
 
 import pytest
 
@@ -52,6 +53,10 @@ def test_a_run_is_never_overwritten_without_force(synthetic_root, tiny_checkpoin
     assert net["network"] == "tiny" and net["file"] == str(tiny_checkpoint)
     assert net["sha256"] == hashlib.sha256(tiny_checkpoint.read_bytes()).hexdigest()
     assert {"git_commit", "git_dirty", "versions"} <= set(summary) and "torch" in summary["versions"]
+    import torch.backends.cpu  # the machine kind its last digits depend on
+
+    assert summary["machine"]["torch_cpu_capability"] == torch.backends.cpu.get_cpu_capability()
+    assert summary["machine"]["arch"] == platform.machine()
     assert read_run(run_dir).config["preset"] == "tiny"
 
 

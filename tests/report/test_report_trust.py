@@ -14,12 +14,15 @@ import pytest
 
 from depthbench.cli.main import main
 from depthbench.core.errors import InputError
-from depthbench.core.runs import RunWriter, read_runs
+from depthbench.core.runs import RunWriter, machine_kind, read_runs
 from depthbench.report import build_report
 from depthbench.report.names import oracle_reasons
 from depthbench.report.tables import comparison_table, group_runs, render_markdown
 
 from .conftest import make_evaluation, metric_values
+
+
+_WRITERS_OWN = ("git_commit", "git_dirty", "machine")
 
 
 def write_run(root, name, *, method="selftune", ablation="full", dataset="euroc", setting="paper", primary="none",
@@ -38,9 +41,9 @@ def write_run(root, name, *, method="selftune", ablation="full", dataset="euroc"
     w.write_config(config or {"method": method, "loop": {"seed": seed, "lr": 1e-4}, "data": {"root": "data"}})
     path = w.write_summary(method=method, dataset=dataset, ablation=ablation, setting=setting, seed=seed,
                            primary_scaling=primary, evaluations=evals, extra={k: v for k, v in summary.items()
-                                                                              if k not in ("git_commit", "git_dirty")})
-    data = json.loads(path.read_text())  # git fields are the writer's own: set them as a test needs
-    data.update(git_commit=summary["git_commit"], git_dirty=summary["git_dirty"])
+                                                                              if k not in _WRITERS_OWN})
+    data = json.loads(path.read_text())  # git and machine fields are the writer's own: set as a test needs
+    data.update({k: summary[k] for k in _WRITERS_OWN if k in summary})
     path.write_text(json.dumps(data))
     return root / name
 
@@ -158,6 +161,24 @@ def test_mixed_commits_and_a_dirty_tree_are_warned(tmp_path, capsys):
     prov = json.loads((tmp_path / "lb" / "manifest.json").read_text())["provenance"]
     assert prov["git_commits"] == {"a" * 40: ["a"], "b" * 40: ["b"]} and prov["dirty_runs"] == ["b"]
     assert "**Warning:** the runs come from 2 source versions" in (tmp_path / "lb" / "README.md").read_text()
+
+
+def test_runs_of_two_machine_kinds_are_warned_and_listed(tmp_path, capsys):
+    # the same code gives other last digits on another CPU kind: a table mixing them says so
+    avx2 = {"arch": "x86_64", "cpu": "AMD EPYC", "torch_cpu_capability": "AVX2"}
+    avx512 = {"arch": "x86_64", "cpu": "Intel Xeon", "torch_cpu_capability": "AVX512"}
+    write_run(tmp_path, "a", machine=avx2)
+    write_run(tmp_path, "b", method="monodepth2", machine=avx512)
+    write_run(tmp_path, "c", method="sparse-completion", machine=avx2)
+    assert main(["report", "--runs", str(tmp_path), "--out", str(tmp_path / "lb"), "--no-figures"]) == 0
+    err = capsys.readouterr().err.splitlines()
+    assert err == ["report: warning: the runs come from 2 machine kinds (their last digits differ): "
+                   "AMD EPYC, x86_64, AVX2 (2 run(s)); Intel Xeon, x86_64, AVX512 (1 run(s))"]
+    prov = json.loads((tmp_path / "lb" / "manifest.json").read_text())["provenance"]
+    assert prov["machines"] == {"AMD EPYC, x86_64, AVX2": ["a", "c"], "Intel Xeon, x86_64, AVX512": ["b"]}
+    # a run written before machines were recorded is of an unknown kind
+    assert machine_kind({"git_commit": "a" * 40}) == "unknown"
+    assert machine_kind({"machine": {"arch": "x86_64", "cpu": None, "torch_cpu_capability": None}}) == "x86_64"
 
 
 def test_an_output_folder_is_never_destroyed(tmp_path, capsys):
