@@ -21,7 +21,6 @@ from depthbench.report.tables import comparison_table, group_runs, render_markdo
 
 from .conftest import make_evaluation, metric_values
 
-
 _WRITERS_OWN = ("git_commit", "git_dirty", "machine")
 
 
