@@ -137,10 +137,11 @@ def machine_info() -> dict[str, str | None]:
 
     The same code and inputs give the same bits only on the same kind: torch's kernels (and
     oneDNN's and MKL's) pick their vector code by the CPU, and the order of a vectorised sum
-    changes its last bits, which training then amplifies. Returns ``arch`` (``platform.machine()``),
-    ``cpu`` (the CPU model, None where the system does not say) and ``torch_cpu_capability`` (the
-    instruction set torch's CPU kernels dispatch to, e.g. ``AVX2``; None where torch is not
-    loaded: this never imports it).
+    changes its last bits, which training then amplifies; so does the number of threads that
+    split a CPU convolution. Returns ``arch`` (``platform.machine()``), ``cpu`` (the CPU model,
+    None where the system does not say), ``torch_cpu_capability`` (the instruction set torch's CPU
+    kernels dispatch to, e.g. ``AVX2``) and ``torch_threads`` (``torch.get_num_threads()``); the
+    torch fields are None where torch is not loaded (this never imports it).
     """
     cpu = None
     with contextlib.suppress(OSError, UnicodeDecodeError):
@@ -150,13 +151,15 @@ def machine_info() -> dict[str, str | None]:
                 cpu = value.strip()
                 break
     cpu = cpu or platform.processor() or None
-    capability = None
+    capability = threads = None
     if "torch" in sys.modules:
         import torch.backends.cpu
 
+        threads = int(torch.get_num_threads())
         with contextlib.suppress(AttributeError, RuntimeError):
             capability = str(torch.backends.cpu.get_cpu_capability())
-    return {"arch": platform.machine() or None, "cpu": cpu, "torch_cpu_capability": capability}
+    return {"arch": platform.machine() or None, "cpu": cpu, "torch_cpu_capability": capability,
+            "torch_threads": threads}
 
 
 def machine_kind(summary: Mapping[str, Any]) -> str:
@@ -165,6 +168,8 @@ def machine_kind(summary: Mapping[str, Any]) -> str:
     if not isinstance(m, Mapping):
         return "unknown"
     parts = [str(m[k]) for k in ("cpu", "arch", "torch_cpu_capability") if m.get(k)]
+    if isinstance(m.get("torch_threads"), int) and not isinstance(m["torch_threads"], bool):
+        parts.append(f"{m['torch_threads']} thread(s)")
     return ", ".join(parts) or "unknown"
 
 

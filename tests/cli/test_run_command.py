@@ -57,6 +57,7 @@ def test_a_run_is_never_overwritten_without_force(synthetic_root, tiny_checkpoin
 
     assert summary["machine"]["torch_cpu_capability"] == torch.backends.cpu.get_cpu_capability()
     assert summary["machine"]["arch"] == platform.machine()
+    assert summary["machine"]["torch_threads"] == torch.get_num_threads()
     assert read_run(run_dir).config["preset"] == "tiny"
 
 

@@ -164,17 +164,21 @@ def test_mixed_commits_and_a_dirty_tree_are_warned(tmp_path, capsys):
 
 def test_runs_of_two_machine_kinds_are_warned_and_listed(tmp_path, capsys):
     # the same code gives other last digits on another CPU kind: a table mixing them says so
-    avx2 = {"arch": "x86_64", "cpu": "AMD EPYC", "torch_cpu_capability": "AVX2"}
-    avx512 = {"arch": "x86_64", "cpu": "Intel Xeon", "torch_cpu_capability": "AVX512"}
+    avx2 = {"arch": "x86_64", "cpu": "AMD EPYC", "torch_cpu_capability": "AVX2", "torch_threads": 1}
+    avx512 = {"arch": "x86_64", "cpu": "Intel Xeon", "torch_cpu_capability": "AVX512", "torch_threads": 1}
     write_run(tmp_path, "a", machine=avx2)
     write_run(tmp_path, "b", method="monodepth2", machine=avx512)
     write_run(tmp_path, "c", method="sparse-completion", machine=avx2)
+    write_run(tmp_path, "d", method="vi-depth-ga", machine=dict(avx2, torch_threads=2))  # other bits too
     assert main(["report", "--runs", str(tmp_path), "--out", str(tmp_path / "lb"), "--no-figures"]) == 0
     err = capsys.readouterr().err.splitlines()
-    assert err == ["report: warning: the runs come from 2 machine kinds (their last digits differ): "
-                   "AMD EPYC, x86_64, AVX2 (2 run(s)); Intel Xeon, x86_64, AVX512 (1 run(s))"]
+    assert err == ["report: warning: the runs come from 3 machine kinds (their last digits differ): "
+                   "AMD EPYC, x86_64, AVX2, 1 thread(s) (2 run(s)); AMD EPYC, x86_64, AVX2, 2 thread(s) (1 run(s)); "
+                   "Intel Xeon, x86_64, AVX512, 1 thread(s) (1 run(s))"]
     prov = json.loads((tmp_path / "lb" / "manifest.json").read_text())["provenance"]
-    assert prov["machines"] == {"AMD EPYC, x86_64, AVX2": ["a", "c"], "Intel Xeon, x86_64, AVX512": ["b"]}
+    assert prov["machines"] == {"AMD EPYC, x86_64, AVX2, 1 thread(s)": ["a", "c"],
+                                "AMD EPYC, x86_64, AVX2, 2 thread(s)": ["d"],
+                                "Intel Xeon, x86_64, AVX512, 1 thread(s)": ["b"]}
     # a run written before machines were recorded is of an unknown kind
     assert machine_kind({"git_commit": "a" * 40}) == "unknown"
     assert machine_kind({"machine": {"arch": "x86_64", "cpu": None, "torch_cpu_capability": None}}) == "x86_64"
