@@ -132,7 +132,7 @@ def _safe(name: str) -> str:
     return re.sub(r"[^A-Za-z0-9.=-]+", "-", str(name)).strip("-") or "x"
 
 
-def machine_info() -> dict[str, str | None]:
+def machine_info() -> dict[str, Any]:
     """The machine kind a run's floats depend on beyond the code and the packages.
 
     The same code and inputs give the same bits only on the same kind: torch's kernels (and
