@@ -137,10 +137,10 @@ def test_shade_in_chunks_equals_the_whole_image_form_bit_for_bit(mav_seq, monkey
         np.testing.assert_array_equal(got.view(np.uint32), want.view(np.uint32))
 
 
-@pytest.mark.parametrize("dataset", ["euroc", "openloris"])
+@pytest.mark.parametrize("dataset", ["euroc", "openloris", "advio"])
 def test_ray_cast_and_render_equal_the_reference_forms_bit_for_bit(dataset, monkeypatch):
     # masked copies in the z-test and the per-axis slab test must write the buffers (and the
-    # images) that the gathering, row-reduced forms wrote, boxes and moving objects included
+    # images) that the gathering, row-reduced forms wrote, boxes and (ADVIO's) moving objects included
     from dataclasses import replace
 
     from depthbench.synthetic import scene
@@ -161,15 +161,19 @@ def test_ray_cast_and_render_equal_the_reference_forms_bit_for_bit(dataset, monk
     seq = SyntheticSequence(replace(spec, duration_s=30 / spec.camera_rate_hz))
     rig = rig_for(dataset)
     K = rig.K_at(80, 60)
+    moving_pixels = 0
     for i in (0, 14, 29):
         T = seq.T_world_body[i] @ rig.T_body_cam
-        fast = seq.world.raycast(T, K, 80, 60, moving=seq._moving, tau=float(i))
+        tau = float(seq._tau(seq.t_ns[i : i + 1])[0])  # the frame's time: moving objects where rendered
+        fast = seq.world.raycast(T, K, 80, 60, moving=seq._moving, tau=tau)
         fast_image = seq.render(i, K, 80, 60, rig.T_body_cam).image
         with reference_forms():
-            slow = seq.world.raycast(T, K, 80, 60, moving=seq._moving, tau=float(i))
+            slow = seq.world.raycast(T, K, 80, 60, moving=seq._moving, tau=tau)
             slow_image = seq.render(i, K, 80, 60, rig.T_body_cam).image
+        moving_pixels += int(fast.moving.sum())
         for name in ("depth_m", "material", "uv_m", "normal", "moving"):
             a, b = getattr(fast, name), getattr(slow, name)
             assert a.dtype == b.dtype and a.tobytes() == b.tobytes(), name
         np.testing.assert_array_equal(fast_image, slow_image)
     assert sum(box_pixels) > 100  # the slab test was exercised
+    assert (moving_pixels > 0) == (dataset == "advio")  # ADVIO's people and carts are in view
