@@ -136,7 +136,7 @@ def provenance_warnings(runs: list[Run]) -> tuple[list[str], dict]:
         warnings.append(f"the runs come from {len(commits)} source versions: "
                         + ", ".join(f"{c[:12]} ({len(ids)} run(s))" for c, ids in sorted(commits.items())))
     if len(machines) > 1:
-        warnings.append(f"the runs come from {len(machines)} machine kinds (their last digits differ): "
+        warnings.append(f"the runs come from {len(machines)} machine kinds (their last digits can differ): "
                         + "; ".join(f"{m} ({len(ids)} run(s))" for m, ids in sorted(machines.items())))
     if dirty:
         warnings.append(f"{len(dirty)} run(s) were made from a modified working tree (git_dirty): {_few(dirty)}")

@@ -172,7 +172,7 @@ def test_runs_of_two_machine_kinds_are_warned_and_listed(tmp_path, capsys):
     write_run(tmp_path, "d", method="vi-depth-ga", machine=dict(avx2, torch_threads=2))  # other bits too
     assert main(["report", "--runs", str(tmp_path), "--out", str(tmp_path / "lb"), "--no-figures"]) == 0
     err = capsys.readouterr().err.splitlines()
-    assert err == ["report: warning: the runs come from 3 machine kinds (their last digits differ): "
+    assert err == ["report: warning: the runs come from 3 machine kinds (their last digits can differ): "
                    "AMD EPYC, x86_64, AVX2, 1 thread(s) (2 run(s)); AMD EPYC, x86_64, AVX2, 2 thread(s) (1 run(s)); "
                    "Intel Xeon, x86_64, AVX512, 1 thread(s) (1 run(s))"]
     prov = json.loads((tmp_path / "lb" / "manifest.json").read_text())["provenance"]
