@@ -8,7 +8,9 @@ their ratio, and the largest difference of the two outputs relative to the large
 magnitude (``max |after - before| / max |before|``; target <= 1e-5). Batch-norm statistics are
 randomised (seed 0) so that folding is exercised with non-trivial values, and the last
 convolution's bias is raised by 1 so that the non-negative output is not all zero (else the
-difference is trivially 0).
+difference is trivially 0). A network that reads ground truth (the oracle) is given a GT depth
+map of the image's size (uniform in 0.5-10.5 m, seed 0), as a run on data with GT gives it; it
+has no variants (a traced copy takes the image alone).
 
 With ``--variants`` the inference copy is also timed without channels_last (``no-cl``) and
 through TorchScript (``jit``: trace, freeze, ``optimize_for_inference``; ``jit-no-cl``), each
@@ -33,6 +35,7 @@ from depthbench.methods.networks.inference import (
     max_relative_difference,
     set_inference_threads,
 )
+from depthbench.methods.selfsup import needs_gt_depth
 
 
 def _median_seconds(fn, repeats: int) -> float:
@@ -81,6 +84,7 @@ def main() -> None:
         set_inference_threads()
     torch.manual_seed(0)
     image = torch.rand(1, 3, args.height, args.width, generator=torch.Generator().manual_seed(0))
+    gt_depth_m = 0.5 + 10.0 * torch.rand(1, 1, args.height, args.width, generator=torch.Generator().manual_seed(0))
     names = [n for n in args.networks.split(",") if n] or [n for n in NETWORKS.names() if n != "hf"]
     print(f"input 1x3x{args.height}x{args.width}, {torch.get_num_threads()} threads, torch {torch.__version__}, "
           f"median of {args.rounds} rounds")
@@ -91,20 +95,22 @@ def main() -> None:
         net = build_network(name).eval()
         randomise_batchnorm(net)
         params = net.num_parameters()
+        kw = {"gt_depth_m": gt_depth_m} if needs_gt_depth(net) else {}
         with torch.no_grad():
-            reference = net(image)
+            reference = net(image, **kw)
         with torch.inference_mode():
-            fast = net(image)
-        timed = {"before": (torch.no_grad, lambda net=net: net(image)),
-                 "after": (torch.inference_mode, lambda net=net: net(image))}
+            fast = net(image, **kw)
+        timed = {"before": (torch.no_grad, lambda net=net, kw=kw: net(image, **kw)),
+                 "after": (torch.inference_mode, lambda net=net, kw=kw: net(image, **kw))}
         diffs = {}
-        if args.variants:
+        variants = args.variants and not kw  # a traced copy takes the image alone
+        if variants:
             for variant, options in VARIANTS.items():
                 copy = inference_network(net, **options)
                 x = image.contiguous(memory_format=torch.channels_last) if options.get("channels_last", True) else image
                 with torch.inference_mode():
-                    diffs[variant] = max_relative_difference(copy(x), reference)
-                timed[variant] = (torch.inference_mode, lambda copy=copy, x=x: copy(x))
+                    diffs[variant] = max_relative_difference(copy(x, **kw), reference)
+                timed[variant] = (torch.inference_mode, lambda copy=copy, x=x, kw=kw: copy(x, **kw))
         rounds: dict[str, list[float]] = {k: [] for k in timed}
         for _ in range(args.rounds):
             for key, (mode, fn) in timed.items():
@@ -114,7 +120,9 @@ def main() -> None:
         before, after = seconds["before"], seconds["after"]
         diff = max_relative_difference(fast, reference)
         row = "".join(f" {1 / seconds[v]:>8.2f} {seconds['after'] / seconds[v]:>4.2f}x {diffs[v]:>8.1e}"
-                      for v in VARIANTS) if args.variants else ""
+                      for v in VARIANTS) if variants else ""
+        if args.variants and not variants:
+            row = "".join(f" {'-':>14} {'-':>8}" for _ in VARIANTS)
         print(f"{name:<14} {params:>12,} {len(net.state_dict()):>5} {2 * params / 1e6:>8.1f} {1 / before:>10.2f} "
               f"{1 / after:>10.2f} {before / after:>5.2f}x {diff:>12.1e}{row}", flush=True)
 
