@@ -58,7 +58,7 @@ def main() -> None:
     ap.add_argument("--json", default=None, help="also write the results here")
     args = ap.parse_args()
     if args.frames < 1 or args.rounds < 1:
-        raise SystemExit("bench_render: --frames and --rounds must be at least 1")
+        ap.error("--frames and --rounds must be at least 1")
     results = {"python": platform.python_version(), "machine": platform.machine(), "sizes": {}}
     seqs = []
     for ds in DATASETS:
