@@ -414,10 +414,11 @@ class ConversionReport:
 _WORKER: dict = {}
 
 
-def _worker_init(load_frame, pipeline: ImagePipeline, source: Path | None = None) -> None:
+def _worker_init(load_frame, pipeline: ImagePipeline, source: Path | None = None, encoder=None) -> None:
     _WORKER["load"] = load_frame
     _WORKER["pipeline"] = pipeline
     _WORKER["source"] = source
+    _WORKER["encoder"] = encoder
 
 
 def _ref_where(ref) -> str:
@@ -431,13 +432,21 @@ def _ref_where(ref) -> str:
     return f"{_WORKER.get('source')} (frame {ref})"
 
 
-def _process(ref) -> tuple[np.ndarray, np.ndarray | None]:
+def _process(ref) -> tuple[np.ndarray, np.ndarray | None, bytes | None]:
+    """One frame decoded and undistorted: (image, depth or None, the image's encoded chunk or None).
+
+    With an encoder (``--workers`` > 1), the worker also compresses the image, so that the
+    writing process only stores it.
+    """
     image, depth = _WORKER["load"](ref)
     pipe: ImagePipeline = _WORKER["pipeline"]
     try:
-        return pipe.image(image), (None if depth is None else pipe.depth(depth))
+        image = pipe.image(image)
+        depth = None if depth is None else pipe.depth(depth)
     except ShapeError as exc:  # a frame whose size contradicts the calibration
         raise InputError(_ref_where(ref), str(exc)) from None
+    encoder = _WORKER.get("encoder")
+    return image, depth, (None if encoder is None else encoder.encode(image))
 
 
 def parse_pose_arg(arg: str) -> tuple[Path, str | None, str]:
@@ -549,19 +558,20 @@ def convert(adapter: Adapter, source: SourceSequence, out_root: Path, options: P
         if options.workers > 1:
             ctx = mp.get_context("fork" if "fork" in mp.get_all_start_methods() else "spawn")
             pool = ctx.Pool(options.workers, initializer=_worker_init,
-                            initargs=(native.load_frame, pipeline, source.path))
+                            initargs=(native.load_frame, pipeline, source.path, writer.encoder))
             frames = pool.imap(_process, native.refs, chunksize=4)
         else:
             _worker_init(native.load_frame, pipeline, source.path)
             frames = map(_process, native.refs)
         bar = tqdm(total=len(native.refs), desc=native.name, unit="frame", disable=not progress, leave=False)
         try:
-            for i, (image, depth) in enumerate(frames):
+            for i, (image, depth, image_chunk) in enumerate(frames):
                 poses = {name: src.T_world_cam[i] for name, src in native.poses.items()}
                 if native.depth_renderer is not None and "gt" in poses:
                     depth = native.depth_renderer(poses["gt"], pipeline.K, pipeline.height, pipeline.width)
                 sparse = native.sparse(native.refs[i], image, depth) if native.sparse is not None else None
-                writer.add_frame(int(native.t_ns[i]), image, depth_m=depth, poses=poses, sparse=sparse)
+                writer.add_frame(int(native.t_ns[i]), image, depth_m=depth, poses=poses, sparse=sparse,
+                                 image_chunk=image_chunk)
                 bar.update()
         finally:
             bar.close()

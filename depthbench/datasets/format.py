@@ -54,6 +54,8 @@ __all__ = [
     "ImuData",
     "sequence_path",
     "compression_options",
+    "ChunkEncoder",
+    "chunk_encoder",
     "GT_POSE_SOURCE",
     "add_pose_source",
     "SparseSource",
@@ -278,6 +280,45 @@ def compression_options(compression: str, dtype) -> dict:
     return {"compression": "lzf", "shuffle": shuffle}
 
 
+class ChunkEncoder:
+    """The stored bytes of one frame's chunk, encoded as the writer's datasets declare it.
+
+    A frame is one chunk (``chunks=(1, ...)``), so the writer stores its bytes with a direct chunk
+    write; encoding them here (the byte shuffle for multi-byte types, then zlib at
+    :data:`GZIP_LEVEL`, as HDF5's own filters do) lets ``prepare``'s worker processes compress
+    while the writing process only stores. The bytes equal those HDF5's filter pipeline writes
+    (tested). Picklable; only for ``"gzip"`` and ``"none"`` (:func:`chunk_encoder`).
+    """
+
+    def __init__(self, compression: str):
+        if compression not in ("gzip", "none"):
+            raise ShapeError(f"no chunk encoder for compression {compression!r}")
+        self.compression = compression
+
+    def encode(self, array: np.ndarray) -> bytes:
+        """The chunk bytes of one frame: ``array`` (H, W[, C]) uint8 image or (H, W) float32 depth,
+        in the dtype and shape of its dataset."""
+        a = np.ascontiguousarray(array)
+        if self.compression == "none":
+            return a.tobytes()
+        import zlib
+
+        size = a.dtype.itemsize
+        raw = a.tobytes() if size == 1 else np.ascontiguousarray(a.view(np.uint8).reshape(-1, size).T).tobytes()
+        return zlib.compress(raw, GZIP_LEVEL)
+
+
+def chunk_encoder(compression: str) -> ChunkEncoder | None:
+    """The :class:`ChunkEncoder` of a compression, or None where chunks go through HDF5's filters (lzf)."""
+    return ChunkEncoder(compression) if compression in ("gzip", "none") else None
+
+
+def _store_chunk(ds: h5py.Dataset, index: int, data: bytes) -> None:
+    """Grow ``ds`` to ``index + 1`` frames and store frame ``index``'s encoded chunk."""
+    ds.id.set_extent((index + 1, *ds.shape[1:]))
+    ds.id.write_direct_chunk((index,) + (0,) * (ds.ndim - 1), data)
+
+
 def _plain(value):
     """numpy scalars and arrays as plain Python values (for messages)."""
     if isinstance(value, np.generic):
@@ -385,6 +426,11 @@ class SequenceWriter:
         self._bulk_sparse: dict[str, SparseSource] = {}
         self._imu_last_t: int | None = None
         self._splits: dict[str, np.ndarray] = {}
+        # Timestamps and per-frame poses are kept here and written once by close(): each small
+        # HDF5 write through h5py costs a tenth of a millisecond or more, per frame and dataset.
+        self._t_ns: list[int] = []
+        self._frame_poses: dict[str, list[np.ndarray]] = {}
+        self.encoder = chunk_encoder(compression)
 
         f = self._f
         f.attrs["format"] = FORMAT_NAME
@@ -406,10 +452,11 @@ class SequenceWriter:
         frames = f.create_group("frames")
         frames.create_dataset("t_ns", shape=(0,), maxshape=(None,), dtype=np.int64, chunks=(4096,))
         shape = (self.height, self.width, self.channels)
-        frames.create_dataset(
+        self._image_ds = frames.create_dataset(
             "image", shape=(0, *shape), maxshape=(None, *shape), dtype=np.uint8, chunks=(1, *shape),
             **compression_options(compression, np.uint8),
         )
+        self._depth_ds: h5py.Dataset | None = None
         f.create_group("poses")
         f.create_group("sparse")
         f.create_group("splits")
@@ -436,6 +483,7 @@ class SequenceWriter:
         depth_m: np.ndarray | None = None,
         poses: dict[str, np.ndarray] | None = None,
         sparse: dict[str, tuple[np.ndarray, np.ndarray]] | None = None,
+        image_chunk: bytes | None = None,
     ) -> int:
         """Append a frame and return its index.
 
@@ -445,6 +493,8 @@ class SequenceWriter:
             depth_m: (H, W) float32 metres z-depth, 0 = invalid; give it for every frame or none.
             poses: source name -> (4, 4) T_world_cam; the same names for every frame.
             sparse: source name -> (uv (M, 2) px, depth_m (M,) metres) for this frame.
+            image_chunk: ``self.encoder.encode(image)`` if already computed (by a worker process);
+                stored as the image's chunk instead of encoding ``image`` again.
         """
         self._check_open()
         t_ns = int(t_ns)
@@ -461,7 +511,7 @@ class SequenceWriter:
             self._has_depth = has_depth
             if has_depth:
                 shape = (self.height, self.width)
-                self._f["frames"].create_dataset(
+                self._depth_ds = self._f["frames"].create_dataset(
                     "depth", shape=(0, *shape), maxshape=(None, *shape), dtype=np.float32,
                     chunks=(1, *shape), **compression_options(self.compression, np.float32),
                 )
@@ -469,32 +519,36 @@ class SequenceWriter:
             raise ShapeError(f"frame {self._n}: depth given for some frames but not others")
         names = tuple(sorted(poses or {}))
         if self._frame_pose_names is None:
+            if any(name in self._bulk_poses for name in names):
+                raise ShapeError(f"frame {self._n}: pose sources {names}: one is already stored by set_poses")
             self._frame_pose_names = names
-            for name in names:
-                self._f["poses"].create_dataset(name, shape=(0, 4, 4), maxshape=(None, 4, 4), dtype=np.float64,
-                                                chunks=(1024, 4, 4))
+            self._frame_poses = {name: [] for name in names}
         elif names != self._frame_pose_names:
             raise ShapeError(f"frame {self._n}: pose sources {names} differ from the first frame's "
                              f"{self._frame_pose_names}")
-        i = self._n
-        frames = self._f["frames"]
-        frames["t_ns"].resize((i + 1,))
-        frames["t_ns"][i] = t_ns
-        frames["image"].resize((i + 1, self.height, self.width, self.channels))
-        frames["image"][i] = image
+        checked = {name: _check_pose(f"poses[{name!r}]", poses[name]) for name in names}
         if has_depth:
             depth_m = np.asarray(depth_m, dtype=np.float32)
             check_shape("depth_m", depth_m, [self.height, self.width])
-            frames["depth"].resize((i + 1, self.height, self.width))
-            frames["depth"][i] = depth_m
-        for name in names:
-            ds = self._f["poses"][name]
-            ds.resize((i + 1, 4, 4))
-            ds[i] = _check_pose(f"poses[{name!r}]", poses[name])
+        i = self._n
+        self._store(self._image_ds, i, image, image_chunk)
+        if has_depth:
+            self._store(self._depth_ds, i, depth_m, None)
         self._add_sparse(i, sparse or {})
+        for name in names:
+            self._frame_poses[name].append(checked[name])
+        self._t_ns.append(t_ns)
         self._n = i + 1
         self._last_t = t_ns
         return i
+
+    def _store(self, ds: h5py.Dataset, i: int, array: np.ndarray, chunk: bytes | None) -> None:
+        """Write frame ``i`` of a per-frame dataset (one chunk per frame)."""
+        if self.encoder is None:  # lzf: through HDF5's filter pipeline
+            ds.resize((i + 1, *ds.shape[1:]))
+            ds[i] = array
+            return
+        _store_chunk(ds, i, self.encoder.encode(array) if chunk is None else chunk)
 
     def _add_sparse(self, i: int, sparse: dict) -> None:
         names = tuple(sorted(sparse))
@@ -644,6 +698,11 @@ class SequenceWriter:
         n = self._n
         if n == 0:
             raise FormatError(self.path, "no frames were written (empty sequence)")
+        t_ds = self._f["frames"]["t_ns"]
+        t_ds.resize((n,))
+        t_ds[:] = np.asarray(self._t_ns, dtype=np.int64)
+        for name, rows in self._frame_poses.items():
+            self._f["poses"].create_dataset(name, data=np.stack(rows), maxshape=(None, 4, 4), chunks=(1024, 4, 4))
         for name, T in self._bulk_poses.items():
             if T.shape[0] != n:
                 raise ShapeError(f"poses[{name!r}]: {T.shape[0]} poses for {n} frames")

@@ -21,6 +21,7 @@ import torch
 
 from depthbench.cli.main import main
 from depthbench.core.errors import OutputError
+from depthbench.datasets import format as format_module
 from depthbench.datasets.format import SequenceWriter
 
 REPO = Path(__file__).resolve().parents[2]
@@ -60,16 +61,23 @@ def test_disk_full_during_prepare_is_one_line_and_leaves_nothing(tmp_path, capsy
     assert _leftovers(out) == []
 
 
-def test_a_failed_write_closes_the_file_once_and_removes_it(tmp_path, monkeypatch):
-    """After the error the writer is closed: nothing is flushed again at exit (HDF5 crashed there)."""
+@pytest.mark.parametrize("compression", ["gzip", "lzf"])
+def test_a_failed_write_closes_the_file_once_and_removes_it(tmp_path, monkeypatch, compression):
+    """After the error the writer is closed: nothing is flushed again at exit (HDF5 crashed there).
+
+    gzip frames are stored as encoded chunks (``_store_chunk``), lzf ones through h5py's writes."""
     path = tmp_path / "s.h5"
-    w = SequenceWriter(path, dataset="d", sequence="s", K=np.diag([10.0, 10.0, 1.0]), width=8, height=4, channels=1)
+    w = SequenceWriter(path, dataset="d", sequence="s", K=np.diag([10.0, 10.0, 1.0]), width=8, height=4, channels=1,
+                       compression=compression)
     w.add_frame(1, np.zeros((4, 8), np.uint8))
 
-    def fail(self, key, value):
+    def fail(*args):
         raise OSError(errno.ENOSPC, ENOSPC_MESSAGE)
 
-    monkeypatch.setattr(h5py.Dataset, "__setitem__", fail)
+    if compression == "gzip":
+        monkeypatch.setattr(format_module, "_store_chunk", fail)
+    else:
+        monkeypatch.setattr(h5py.Dataset, "__setitem__", fail)
     with pytest.raises(OutputError, match=r"s\.h5: cannot write: the disk is full \(ENOSPC\)"):
         w.add_frame(2, np.zeros((4, 8), np.uint8))
     monkeypatch.undo()

@@ -10,7 +10,15 @@ import pytest
 import torch
 
 from depthbench.core.errors import FormatError, ShapeError
-from depthbench.datasets.format import FORMAT_NAME, Sequence, SequenceWriter, sequence_path
+from depthbench.datasets.format import (
+    FORMAT_NAME,
+    ChunkEncoder,
+    Sequence,
+    SequenceWriter,
+    chunk_encoder,
+    compression_options,
+    sequence_path,
+)
 from depthbench.datasets.loader import SnippetDataset, splat_sparse
 from depthbench.datasets.validate import validate_file
 
@@ -54,6 +62,43 @@ def test_image_bytes_survive_compression(tmp_path):
         np.testing.assert_array_equal(seq.read_images([0, 1, 2]), images)
         np.testing.assert_array_equal(seq.read_depth([0, 1, 2]), depth)
         seq.close()
+
+
+@pytest.mark.parametrize("compression", ["gzip", "none"])
+def test_encoded_chunks_are_the_bytes_hdf5s_filters_write(tmp_path, compression):
+    """The writer stores each frame as a chunk it encoded itself (or a worker did): the same bytes
+    that HDF5's filter pipeline (shuffle for float32, then deflate) writes for that frame."""
+    rng = np.random.default_rng(2)
+    # smooth enough to compress, with noise so that the bytes are not trivial
+    image = (np.add.outer(np.arange(20), np.arange(30)) * 4 % 256 + rng.integers(0, 3, (20, 30))).astype(np.uint8)
+    depth = rng.uniform(0.1, 10, (20, 30)).astype(np.float32)
+    encoder = chunk_encoder(compression)
+    with h5py.File(tmp_path / "filters.h5", "w") as f:
+        for name, a in (("image", image[..., None]), ("depth", depth)):
+            f.create_dataset(name, data=a[None], chunks=(1, *a.shape), **compression_options(compression, a.dtype))
+            filter_mask, stored = f[name].id.read_direct_chunk((0,) * (a.ndim + 1))
+            assert filter_mask == 0
+            assert encoder.encode(a) == stored, name
+    path = tmp_path / "s.h5"
+    with SequenceWriter(path, dataset="d", sequence="s", K=K, width=30, height=20, channels=1,
+                        compression=compression) as w:
+        w.add_frame(1, image, depth_m=depth)
+        w.add_frame(2, image, depth_m=depth, image_chunk=w.encoder.encode(255 - image[..., None]))
+    seq = Sequence(path)
+    # a given chunk is what is stored (the worker's encoding of the frame it returned)
+    np.testing.assert_array_equal(seq.read_images([0, 1])[..., 0], np.stack([image, 255 - image]))
+    np.testing.assert_array_equal(seq.read_depth([0, 1]), np.stack([depth, depth]))
+    seq.close()
+    with h5py.File(path) as f:
+        mask, stored = f["frames/image"].id.read_direct_chunk((0, 0, 0, 0))
+        assert mask == 0 and stored == encoder.encode(image[..., None])
+        assert (len(stored) < image.nbytes) == (compression == "gzip")
+
+
+def test_lzf_has_no_encoder_and_is_written_through_the_filters():
+    assert chunk_encoder("lzf") is None
+    with pytest.raises(ShapeError, match="no chunk encoder for compression 'lzf'"):
+        ChunkEncoder("lzf")
 
 
 def test_snippet(small_sequence):
