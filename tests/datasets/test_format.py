@@ -182,6 +182,31 @@ def test_writer_rejects_bad_frames(tmp_path):
     assert not (tmp_path / "s.h5").exists() and not (tmp_path / "s.h5.partial").exists()
 
 
+def test_a_refused_frame_leaves_nothing_and_the_writer_goes_on(tmp_path):
+    """Every check of a frame runs before anything of it is stored, and the timestamps and poses
+    kept for close() are the accepted frames' only."""
+    path = tmp_path / "s.h5"
+    images = [np.full((4, 8), v, np.uint8) for v in (10, 20, 30)]
+    T = np.eye(4)
+    T_bad = np.eye(4)
+    T_bad[0, 3] = np.nan
+    with SequenceWriter(path, dataset="d", sequence="s", K=K, width=8, height=4, channels=1) as w:
+        w.set_poses("gt", np.stack([np.eye(4)] * 2), metric=True)
+        with pytest.raises(ShapeError, match="already stored by set_poses"):
+            w.add_frame(1, images[0], poses={"gt": T})
+        w.add_frame(1, images[0], poses={"vio": T})
+        with pytest.raises(ShapeError, match="pose is not finite"):
+            w.add_frame(2, images[1], poses={"vio": T_bad})
+        T2 = np.eye(4)
+        T2[2, 3] = 0.5
+        assert w.add_frame(3, images[2], poses={"vio": T2}) == 1
+    seq = Sequence(path)
+    np.testing.assert_array_equal(seq.t_ns, [1, 3])
+    np.testing.assert_array_equal(seq.read_images([0, 1])[..., 0], np.stack([images[0], images[2]]))
+    np.testing.assert_array_equal(seq.poses("vio"), np.stack([T, T2]))
+    seq.close()
+
+
 def test_reader_rejects_foreign_files(tmp_path):
     import h5py
 
