@@ -250,7 +250,7 @@ def train_and_evaluate(*, method: str, cfg: Any, run_dir: Path, data, task=None,
     from depthbench.core.runs import RunWriter
     from depthbench.datasets.format import Sequence
     from depthbench.methods.evaluation import bounds_warning, count_at_bounds, evaluate_and_record, range_report
-    from depthbench.methods.training import dist_context, fit
+    from depthbench.methods.training import dist_context, finish_distributed, fit
 
     run_dir = Path(run_dir)
     started = time.perf_counter()
@@ -258,7 +258,7 @@ def train_and_evaluate(*, method: str, cfg: Any, run_dir: Path, data, task=None,
     if not ctx.is_main:  # under torchrun: the other ranks train; rank 0 alone evaluates and writes
         if task is not None:
             fit(task, train_set, cfg.loop, run_dir, resume=resume, progress=False, ctx=ctx)
-        _finish_distributed(ctx)
+        finish_distributed(ctx)
         return {"headline": f"rank {ctx.rank} done", "results": {}}
     config = to_dict(cfg)
     writer = RunWriter(run_dir, resume=resume)
@@ -319,7 +319,7 @@ def train_and_evaluate(*, method: str, cfg: Any, run_dir: Path, data, task=None,
         writer.write_summary(method=method, dataset=cfg.data.dataset, ablation=ablation,
                              setting=data.setting or None, seed=cfg.loop.seed if hasattr(cfg, "loop") else None,
                              primary_scaling=primary, extra=fields)
-    _finish_distributed(ctx)
+    finish_distributed(ctx)
     if not results:
         return {"headline": "trained; not scored (no test sequence has GT depth)", "results": {}}
     main = results.get(primary) or next(iter(results.values()))
@@ -345,14 +345,6 @@ def load_run_config(method_cls: Any, run_dir: Path) -> Any:
     for key in RUN_CONFIG_KEYS:
         saved.pop(key, None)
     return from_dict(method_cls.config_class, saved, where=str(path))
-
-
-def _finish_distributed(ctx) -> None:
-    if ctx.distributed:
-        import torch.distributed as dist
-
-        dist.barrier()
-        dist.destroy_process_group()
 
 
 def device_spec(cfg: Any) -> str:

@@ -106,7 +106,8 @@ class TrainTask(Protocol):
 
         Return the very dict the task reads its modules from in ``training_step``: under DDP the
         loop replaces the trainable entries in place by their ``DistributedDataParallel``
-        wrappers, so gradients are synchronised without the task knowing.
+        wrappers, so gradients are synchronised without the task knowing, and puts the modules
+        themselves back when it returns.
         """
 
     def param_groups(self) -> list[dict]:
@@ -309,6 +310,27 @@ def load_checkpoint(path: Path, *, modules: dict[str, nn.Module], optimizer, sch
     return start_epoch, step
 
 
+def finish_distributed(ctx: DistContext) -> None:
+    """End a ``torchrun`` process's part: every rank waits for the others, then the process group
+    is destroyed (nothing when not distributed).
+
+    The loop's ``DistributedDataParallel`` wrappers must be gone first (:func:`fit` drops them
+    when it returns; the garbage collector frees the reference cycles of their hooks here). With a
+    wrapper alive past ``destroy_process_group``, a process that had skipped a backward (a
+    non-finite batch) aborted at exit in about one run of twenty ("terminate called without an
+    active exception", exit -6), after its results were written.
+    """
+    if not ctx.distributed:
+        return
+    import gc
+
+    import torch.distributed as dist
+
+    gc.collect()
+    dist.barrier()
+    dist.destroy_process_group()
+
+
 def all_ranks_agree(flag: bool, ctx: DistContext) -> bool:
     """True only if ``flag`` is True on every rank (an all-reduce of the flag, MIN); ``flag`` itself
     when not distributed. Every rank must call it at the same point."""
@@ -439,49 +461,55 @@ def fit(
     last: dict[str, float] = {}
     skipped = 0
     steps_per_epoch = len(loader) if config.max_steps_per_epoch <= 0 else min(len(loader), config.max_steps_per_epoch)
-    for epoch in range(start_epoch, config.epochs):
-        sampler.set_epoch(epoch)
-        for m in modules.values():
-            m.train(any(p.requires_grad for p in m.parameters()))
-        if hasattr(task, "on_epoch_start"):
-            task.on_epoch_start(epoch)
-        bar = tqdm(total=steps_per_epoch, desc=f"epoch {epoch + 1}/{config.epochs}", unit="step",
-                   disable=not (progress and ctx.is_main), leave=False)
-        for k, batch in enumerate(loader):
-            if k >= steps_per_epoch:
-                break
-            values = train_step(task, batch, step, optimizer, config, ctx, scaler)
-            if values == FP16_OVERFLOW:
-                # the scaler lowered its scale: the batch is skipped, not counted
-                step += 1
+    try:
+        for epoch in range(start_epoch, config.epochs):
+            sampler.set_epoch(epoch)
+            for m in modules.values():
+                m.train(any(p.requires_grad for p in m.parameters()))
+            if hasattr(task, "on_epoch_start"):
+                task.on_epoch_start(epoch)
+            bar = tqdm(total=steps_per_epoch, desc=f"epoch {epoch + 1}/{config.epochs}", unit="step",
+                       disable=not (progress and ctx.is_main), leave=False)
+            for k, batch in enumerate(loader):
+                if k >= steps_per_epoch:
+                    break
+                values = train_step(task, batch, step, optimizer, config, ctx, scaler)
+                if values == FP16_OVERFLOW:
+                    # the scaler lowered its scale: the batch is skipped, not counted
+                    step += 1
+                    bar.update()
+                    continue
+                if values is None:
+                    # a batch with a non-finite loss or gradient (on any rank) is skipped and counted; a
+                    # run where it keeps happening fails
+                    skipped += 1
+                    if skipped > max(3, steps_per_epoch // 10):
+                        raise FloatingPointError(f"non-finite loss or gradient at step {step} "
+                                                 f"({skipped} batches skipped)")
+                    step += 1
+                    bar.update()
+                    continue
+                last = values
+                if ctx.is_main and run_writer is not None and step % config.log_every == 0:
+                    run_writer.append_curve(step, epoch=epoch, lr=optimizer.param_groups[0]["lr"],
+                                            **{("total" if n == "loss" else n): v for n, v in last.items()})
+                bar.set_postfix({n: f"{v:.4f}" for n, v in last.items()}, refresh=False)
                 bar.update()
-                continue
-            if values is None:
-                # a batch with a non-finite loss or gradient (on any rank) is skipped and counted; a
-                # run where it keeps happening fails
-                skipped += 1
-                if skipped > max(3, steps_per_epoch // 10):
-                    raise FloatingPointError(f"non-finite loss or gradient at step {step} ({skipped} batches skipped)")
                 step += 1
-                bar.update()
-                continue
-            last = values
-            if ctx.is_main and run_writer is not None and step % config.log_every == 0:
-                run_writer.append_curve(step, epoch=epoch, lr=optimizer.param_groups[0]["lr"],
-                                        **{("total" if n == "loss" else n): v for n, v in last.items()})
-            bar.set_postfix({n: f"{v:.4f}" for n, v in last.items()}, refresh=False)
-            bar.update()
-            step += 1
-        bar.close()
-        if scheduler is not None:
-            scheduler.step()
-        if ctx.is_main:
-            save_checkpoint(ckpt_path, modules=modules, optimizer=optimizer, scheduler=scheduler, task=task,
-                            epoch=epoch, step=step)
-            if run_writer is not None:
-                run_writer.flush_curves()
-        if on_epoch_end is not None:
-            on_epoch_end(epoch)
+            bar.close()
+            if scheduler is not None:
+                scheduler.step()
+            if ctx.is_main:
+                save_checkpoint(ckpt_path, modules=modules, optimizer=optimizer, scheduler=scheduler, task=task,
+                                epoch=epoch, step=step)
+                if run_writer is not None:
+                    run_writer.flush_curves()
+            if on_epoch_end is not None:
+                on_epoch_end(epoch)
+    finally:
+        # the task gets its own modules back: the wrappers (and DDP's hooks on the process group)
+        # live for the run only; predictors and checkpoints use the modules themselves
+        nets.update(modules)
     return {"epochs": config.epochs, "steps": step, "last": last, "skipped_non_finite": skipped}
 
 

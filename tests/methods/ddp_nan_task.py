@@ -8,10 +8,9 @@ import os
 import sys
 
 import torch
-import torch.distributed as dist
 from torch import nn
 
-from depthbench.methods.training import LoopConfig, dist_context, fit, unwrap
+from depthbench.methods.training import LoopConfig, dist_context, finish_distributed, fit
 
 
 class _Data(torch.utils.data.Dataset):
@@ -45,11 +44,12 @@ def main(out: str) -> None:
     ctx = dist_context()
     task = _Task()
     result = fit(task, _Data(), LoopConfig(epochs=1, batch_size=2, lr=1e-2), out, progress=False, ctx=ctx)
-    net = unwrap(task.nets["net"])
+    net = task.nets["net"]
     params = net.weight.detach().flatten().tolist() + net.bias.detach().tolist()
     with open(os.path.join(out, f"rank{ctx.rank}.json"), "w") as f:
-        json.dump({"skipped": result["skipped_non_finite"], "steps": result["steps"], "params": params}, f)
-    dist.destroy_process_group()
+        json.dump({"skipped": result["skipped_non_finite"], "steps": result["steps"], "params": params,
+                   "module_back": type(net) is nn.Linear}, f)
+    finish_distributed(ctx)
 
 
 if __name__ == "__main__":

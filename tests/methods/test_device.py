@@ -106,7 +106,8 @@ def test_fit_with_bf16_autocast_on_cpu(tmp_path):
                  progress=False)
     assert result["steps"] == 5 and result["skipped_non_finite"] == 0
     assert set(task.dtypes) == {torch.bfloat16}
-    net = unwrap(task.nets["network"])
+    net = task.nets["network"]
+    assert type(net) is nn.Conv2d  # the loop's Autocast wrapper lived for the run only
     assert net.weight.dtype == torch.float32 and not torch.equal(net.weight.detach(), before)
     assert "network" in torch.load(tmp_path / "checkpoint.pt", weights_only=False)["modules"]
 

@@ -39,4 +39,5 @@ def test_a_nan_on_one_rank_is_skipped_by_every_rank(tmp_path):
     ranks = [json.loads((tmp_path / f"rank{r}.json").read_text()) for r in (0, 1)]
     # 16 samples, 2 ranks, batch 2: 4 steps per rank; step 1 is skipped by both
     assert [(r["steps"], r["skipped"]) for r in ranks] == [(4, 1), (4, 1)]
+    assert [r["module_back"] for r in ranks] == [True, True]  # the DDP wrappers did not outlive fit
     assert ranks[0]["params"] == ranks[1]["params"]  # the replicas never diverged
