@@ -15,7 +15,7 @@ The whole-sequence baseline runs at N frames always and also at 4N with ``--whol
 NAME=VALUE`` (repeatable) sets a variable in the children, e.g. ``MALLOC_ARENA_MAX=2`` to test
 an allocator setting.
 
-    python benchmarks/bench_eval_memory.py [--frames 25 --height 240 --width 320 --whole --env A=B]
+    python benchmarks/bench_eval_memory.py [--frames 50 --height 240 --width 320 --whole --env A=B]
 """
 
 from __future__ import annotations
@@ -99,7 +99,9 @@ def measure(path: Path, mode: str, env: dict[str, str] | None = None) -> dict:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("--frames", type=int, default=25, help="N (the long sequence has 4N; default 25)")
+    # below about 50 frames the peak is still rising to its plateau (start-up, not length): at
+    # 25 / 100 the slope extrapolates to three times what 50 / 200 or 100 / 400 do
+    parser.add_argument("--frames", type=int, default=50, help="N (the long sequence has 4N; default 50)")
     parser.add_argument("--height", type=int, default=240)
     parser.add_argument("--width", type=int, default=320)
     parser.add_argument("--whole", action="store_true", help="also measure the whole-sequence baseline at 4N")
