@@ -9,7 +9,8 @@ measures, in the same run:
   process), and once as a command in a fresh interpreter (start-up and imports included).
 
 Targets: at least 0.8x the floor with one worker, close to 2x with two. Separately it times the
-GT-depth projection of a Vicon-room point cloud per frame, with the point count stated.
+GT-depth projection of a Vicon-room point cloud per frame, with the point count stated, against
+the z-buffer drawn square by square (``splat.zbuffer_squares_loop``) in the same run.
 
     python benchmarks/bench_prepare.py [--frames 120]
 """
@@ -68,9 +69,11 @@ def command_fps(src: Path, out: Path, frames: int) -> float:
     return frames / (time.perf_counter() - start)
 
 
-def projection_cost(tmp: Path) -> tuple[int, float]:
-    """(points, seconds per frame) of the GT-depth projection on a synthetic Vicon room."""
+def projection_cost(tmp: Path) -> tuple[int, float, float]:
+    """(points, seconds per frame, seconds per frame of the reference z-buffer) of the GT-depth
+    projection on a synthetic Vicon room; the two forms interleaved, their depths equal bit for bit."""
     from depthbench.datasets.euroc import _PointCloudDepth
+    from depthbench.geometry import splat
 
     src = tmp / "vicon"
     cli(["synth", "euroc-asl", "--out", str(src), "--preset", "demo", "--sequences", "V1_01_easy", "--frames", "3",
@@ -79,11 +82,21 @@ def projection_cost(tmp: Path) -> tuple[int, float]:
     K = np.array([[223.0, 0, 191.5], [0, 223.0, 127.5], [0, 0, 1]])
     T = np.eye(4)
     T[:3, 3] = depth.points.mean(axis=0)
-    depth(T, K, 256, 384)
-    start = time.perf_counter()
+    fast = splat.zbuffer_squares
+    seconds = {"now": 0.0, "loop": 0.0}
+    out = {}
     for _ in range(5):
-        depth(T, K, 256, 384)
-    return depth.count, (time.perf_counter() - start) / 5
+        for form in ("now", "loop"):
+            splat.zbuffer_squares = fast if form == "now" else splat.zbuffer_squares_loop
+            try:
+                start = time.perf_counter()
+                out[form] = depth(T, K, 256, 384)
+                seconds[form] += time.perf_counter() - start
+            finally:
+                splat.zbuffer_squares = fast
+        if not np.array_equal(out["now"].view(np.uint32), out["loop"].view(np.uint32)):
+            raise SystemExit("bench_prepare: the two z-buffers rendered different depths")
+    return depth.count, seconds["now"] / 5, seconds["loop"] / 5
 
 
 def main() -> None:
@@ -104,14 +117,15 @@ def main() -> None:
         one = prepare_fps(src, tmp / "out1", 1, n)
         two = prepare_fps(src, tmp / "out2", 2, n)
         command = command_fps(src, tmp / "out3", n)
-        points, per_frame = projection_cost(tmp)
+        points, per_frame, per_frame_loop = projection_cost(tmp)
     print(f"{n} frames of 752x480 -> 256x384 (grey, gzip 1)")
     print(f"floor loop (imread + remap + resize + h5py write)  {floor:7.1f} frames/s")
     print(f"prepare euroc --workers 1                          {one:7.1f} frames/s  ({one / floor:.2f}x floor)")
     print(f"prepare euroc --workers 2                          {two:7.1f} frames/s  ({two / floor:.2f}x floor)")
     print(f"prepare euroc as a command (fresh interpreter)      {command:7.1f} frames/s  "
           f"({command / floor:.2f}x floor, {command / one:.2f}x in-process: the start-up's share)")
-    print(f"GT-depth projection of {points} points: {per_frame * 1000:.1f} ms per 256x384 frame")
+    print(f"GT-depth projection of {points} points: {per_frame * 1000:.1f} ms per 256x384 frame, "
+          f"{per_frame_loop * 1000:.1f} ms drawing every square ({per_frame_loop / per_frame:.2f}x; depths equal)")
 
 
 if __name__ == "__main__":

@@ -10,8 +10,9 @@ An adapter knows a dataset's native layout and nothing else::
 The driver (:func:`convert`) does the rest identically for every dataset: ``--stride``,
 ``--poses`` imports, dropping and counting frames that a pose source does not cover, the image
 pipeline (undistort to pinhole, resize to ``--size`` with K updated), ``--sparse`` imports of
-SLAM points matched to the kept frames, parallel decoding with ``--workers``, the progress bar,
-atomic writing and the one-line summary.
+SLAM points matched to the kept frames, the per-frame work in parallel with ``--workers``
+(decoding, GT depth, sparse points, compression), the progress bar, atomic writing and the
+one-line summary.
 
 It also holds what every adapter's readers share: :func:`rigid_transform` (one tolerance,
 :data:`RIGID_TOL`, for every calibration extrinsic), :func:`load_yaml` (YAML mappings that
@@ -24,7 +25,7 @@ from __future__ import annotations
 import multiprocessing as mp
 from collections import Counter
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -286,11 +287,12 @@ class NativeSequence:
         dropped: frames the adapter already dropped, by reason.
         notes: lines printed after the summary (fallbacks, conventions chosen).
         depth_renderer: optional ``f(T_world_cam (4,4), K (3,3), height, width) -> (H, W)``
-            float32 GT depth for datasets whose GT comes from a point cloud (EuRoC); run in the
-            main process.
+            float32 GT depth for datasets whose GT comes from a point cloud (EuRoC), from the
+            ``gt`` poses; run where the frame is processed (in a worker with ``--workers``), so
+            it must be picklable.
         sparse: optional ``f(ref, image, depth_m) -> {name: (uv, depth_m)}`` per stored frame
             (``ref`` from ``refs``; image and depth as stored, after resizing), e.g. ScanNet's
-            ``gt-sample-100``.
+            ``gt-sample-100``; like ``depth_renderer``, run where the frame is processed.
         sparse_info: name -> ``(gt_derived, description)`` of the sources ``sparse`` makes.
         raw_camera: the camera of the dataset's native images when ``camera`` is not it (ScanNet
             hands the pipeline colour already resized); stored so that pixel observations in the
@@ -410,15 +412,37 @@ class ConversionReport:
         return f"{self.sequence}: {self.kept} frames kept, {dropped} -> {self.path}"
 
 
-# -- worker-process state ------------------------------------------------------------------------
+# -- per-frame work (in worker processes with --workers > 1) -------------------------------------
+@dataclass(frozen=True)
+class _FrameWork:
+    """Everything one frame's conversion needs beyond its index and reference.
+
+    With ``--workers N`` each worker process holds one (given once, at its start) and does the
+    whole per-frame work: decoding, undistortion, the GT-depth render, the sparse points and the
+    compression of the stored chunks; the writing process only stores what they return.
+    """
+
+    load_frame: Callable
+    pipeline: ImagePipeline
+    source: Path | None = None
+    encoder: Any = None  # a format.ChunkEncoder, or None: add_frame encodes (or HDF5's filters do)
+    depth_renderer: Callable | None = None
+    T_world_cam_gt: np.ndarray | None = None  # (N, 4, 4) the poses depth_renderer renders from
+    sparse: Callable | None = None
+
+
 _WORKER: dict = {}
 
 
-def _worker_init(load_frame, pipeline: ImagePipeline, source: Path | None = None, encoder=None) -> None:
-    _WORKER["load"] = load_frame
-    _WORKER["pipeline"] = pipeline
-    _WORKER["source"] = source
-    _WORKER["encoder"] = encoder
+def _worker_init(work: _FrameWork, one_blas_thread: bool = False) -> None:
+    """Hold ``work`` for :func:`_process`; in a worker process (``one_blas_thread``), limit numpy's
+    BLAS to one thread: OpenBLAS threads spin while they wait, so two workers with two BLAS
+    threads each (the GT-depth render's point transform) took longer than one worker."""
+    _WORKER["work"] = work
+    if one_blas_thread:
+        from threadpoolctl import threadpool_limits
+
+        threadpool_limits(1, user_api="blas")
 
 
 def _ref_where(ref) -> str:
@@ -429,24 +453,28 @@ def _ref_where(ref) -> str:
         for item in ref:
             if isinstance(item, (str, Path)):
                 return str(item)
-    return f"{_WORKER.get('source')} (frame {ref})"
+    work = _WORKER.get("work")
+    return f"{work.source if work is not None else None} (frame {ref})"
 
 
-def _process(ref) -> tuple[np.ndarray, np.ndarray | None, bytes | None]:
-    """One frame decoded and undistorted: (image, depth or None, the image's encoded chunk or None).
-
-    With an encoder (``--workers`` > 1), the worker also compresses the image, so that the
-    writing process only stores it.
-    """
-    image, depth = _WORKER["load"](ref)
-    pipe: ImagePipeline = _WORKER["pipeline"]
+def _process(item: tuple[int, Any]) -> tuple:
+    """Frame ``i`` (``item = (i, ref)``) as stored: ``(image, depth or None, sparse or None,
+    image chunk or None, depth chunk or None)``; the chunks are encoded only with an encoder."""
+    i, ref = item
+    work: _FrameWork = _WORKER["work"]
+    image, depth = work.load_frame(ref)
     try:
-        image = pipe.image(image)
-        depth = None if depth is None else pipe.depth(depth)
+        image = work.pipeline.image(image)
+        depth = None if depth is None else work.pipeline.depth(depth)
     except ShapeError as exc:  # a frame whose size contradicts the calibration
         raise InputError(_ref_where(ref), str(exc)) from None
-    encoder = _WORKER.get("encoder")
-    return image, depth, (None if encoder is None else encoder.encode(image))
+    if work.depth_renderer is not None:
+        pipe = work.pipeline
+        depth = work.depth_renderer(work.T_world_cam_gt[i], pipe.K, pipe.height, pipe.width)
+    sparse = work.sparse(ref, image, depth) if work.sparse is not None else None
+    encode = work.encoder.encode if work.encoder is not None else None
+    return (image, depth, sparse, None if encode is None else encode(image),
+            None if encode is None or depth is None else encode(depth))
 
 
 def parse_pose_arg(arg: str) -> tuple[Path, str | None, str]:
@@ -554,24 +582,27 @@ def convert(adapter: Adapter, source: SourceSequence, out_root: Path, options: P
             writer.set_sparse(name, match.source)
             native.notes.append(match.summary(name))
             native.notes.extend(match.notes)
+        gt = native.poses.get("gt")
+        work = _FrameWork(native.load_frame, pipeline, source.path, sparse=native.sparse,
+                          depth_renderer=native.depth_renderer if gt is not None else None,
+                          T_world_cam_gt=gt.T_world_cam if gt is not None else None)
         pool = None
+        items = list(enumerate(native.refs))
         if options.workers > 1:
             ctx = mp.get_context("fork" if "fork" in mp.get_all_start_methods() else "spawn")
+            # the workers also compress the chunks, so that this process only stores them
             pool = ctx.Pool(options.workers, initializer=_worker_init,
-                            initargs=(native.load_frame, pipeline, source.path, writer.encoder))
-            frames = pool.imap(_process, native.refs, chunksize=4)
+                            initargs=(replace(work, encoder=writer.encoder), True))
+            frames = pool.imap(_process, items, chunksize=4)
         else:
-            _worker_init(native.load_frame, pipeline, source.path)
-            frames = map(_process, native.refs)
+            _worker_init(work)
+            frames = map(_process, items)
         bar = tqdm(total=len(native.refs), desc=native.name, unit="frame", disable=not progress, leave=False)
         try:
-            for i, (image, depth, image_chunk) in enumerate(frames):
+            for i, (image, depth, sparse, image_chunk, depth_chunk) in enumerate(frames):
                 poses = {name: src.T_world_cam[i] for name, src in native.poses.items()}
-                if native.depth_renderer is not None and "gt" in poses:
-                    depth = native.depth_renderer(poses["gt"], pipeline.K, pipeline.height, pipeline.width)
-                sparse = native.sparse(native.refs[i], image, depth) if native.sparse is not None else None
                 writer.add_frame(int(native.t_ns[i]), image, depth_m=depth, poses=poses, sparse=sparse,
-                                 image_chunk=image_chunk)
+                                 image_chunk=image_chunk, depth_chunk=depth_chunk)
                 bar.update()
         finally:
             bar.close()

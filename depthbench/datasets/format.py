@@ -484,6 +484,7 @@ class SequenceWriter:
         poses: dict[str, np.ndarray] | None = None,
         sparse: dict[str, tuple[np.ndarray, np.ndarray]] | None = None,
         image_chunk: bytes | None = None,
+        depth_chunk: bytes | None = None,
     ) -> int:
         """Append a frame and return its index.
 
@@ -493,8 +494,9 @@ class SequenceWriter:
             depth_m: (H, W) float32 metres z-depth, 0 = invalid; give it for every frame or none.
             poses: source name -> (4, 4) T_world_cam; the same names for every frame.
             sparse: source name -> (uv (M, 2) px, depth_m (M,) metres) for this frame.
-            image_chunk: ``self.encoder.encode(image)`` if already computed (by a worker process);
-                stored as the image's chunk instead of encoding ``image`` again.
+            image_chunk, depth_chunk: ``self.encoder.encode(image)`` (``(depth_m)``) if already
+                computed (by a worker process); stored as the frame's chunk instead of encoding
+                the array again.
         """
         self._check_open()
         t_ns = int(t_ns)
@@ -533,7 +535,7 @@ class SequenceWriter:
         i = self._n
         self._store(self._image_ds, i, image, image_chunk)
         if has_depth:
-            self._store(self._depth_ds, i, depth_m, None)
+            self._store(self._depth_ds, i, depth_m, depth_chunk)
         self._add_sparse(i, sparse or {})
         for name in names:
             self._frame_poses[name].append(checked[name])

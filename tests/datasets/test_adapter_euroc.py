@@ -95,6 +95,21 @@ def test_asl_gt_depth_from_the_point_cloud_matches_the_true_depth(asl_h5, truth)
         assert v.mean() > 0.9 and np.median(rel) < 0.04 and (rel < 0.05).mean() > 0.7 and (rel < 0.15).mean() > 0.9
 
 
+def test_workers_render_the_same_gt_depth(asl, asl_h5, tmp_path):
+    # with --workers the point-cloud depth is rendered and every chunk compressed in the workers
+    import h5py
+
+    assert prepare(asl, tmp_path, "--workers", "2") == 0
+    with h5py.File(asl_h5) as a, h5py.File(tmp_path / "euroc" / "V1_01_easy.h5") as b:
+        assert (a["frames/depth"][()] > 0).mean() > 0.9
+        for name in ("frames/image", "frames/depth", "frames/t_ns", "poses/gt"):
+            np.testing.assert_array_equal(a[name][()], b[name][()], err_msg=name)
+        for name in ("frames/image", "frames/depth"):
+            for i in range(len(a[name])):
+                index = (i,) + (0,) * (a[name].ndim - 1)
+                assert a[name].id.read_direct_chunk(index) == b[name].id.read_direct_chunk(index), (name, i)
+
+
 def test_asl_imu_is_kept(asl, asl_h5):
     path = asl / "V1_01_easy" / "mav0" / "imu0" / "data.csv"
     rows = [line.split(",") for line in path.read_text().splitlines()[1:]]

@@ -127,10 +127,12 @@ def test_workers_give_the_same_sample(native, converted, tmp_path):
     with h5py.File(converted[0]["sens"]) as a, h5py.File(tmp_path / "scannet" / f"{SCENE}.h5") as b:
         for name in ("frames/image", "frames/depth", "sparse/gt-sample-100/uv", "sparse/gt-sample-100/depth_m"):
             np.testing.assert_array_equal(a[name][()], b[name][()], err_msg=name)
-        # the workers compress the images: every stored chunk is the one the writing process makes
-        for i in range(len(a["frames/image"])):
-            assert a["frames/image"].id.read_direct_chunk((i, 0, 0, 0)) == b["frames/image"].id.read_direct_chunk(
-                (i, 0, 0, 0)), i
+        # the workers compress the images and depths: every stored chunk is the one the writing
+        # process makes
+        for name in ("frames/image", "frames/depth"):
+            for i in range(len(a[name])):
+                index = (i,) + (0,) * (a[name].ndim - 1)
+                assert a[name].id.read_direct_chunk(index) == b[name].id.read_direct_chunk(index), (name, i)
 
 
 def test_sample_is_seeded_by_the_frame_not_its_position(native, converted, tmp_path):

@@ -83,11 +83,12 @@ def test_encoded_chunks_are_the_bytes_hdf5s_filters_write(tmp_path, compression)
     with SequenceWriter(path, dataset="d", sequence="s", K=K, width=30, height=20, channels=1,
                         compression=compression) as w:
         w.add_frame(1, image, depth_m=depth)
-        w.add_frame(2, image, depth_m=depth, image_chunk=w.encoder.encode(255 - image[..., None]))
+        w.add_frame(2, image, depth_m=depth, image_chunk=w.encoder.encode(255 - image[..., None]),
+                    depth_chunk=w.encoder.encode(2 * depth))
     seq = Sequence(path)
     # a given chunk is what is stored (the worker's encoding of the frame it returned)
     np.testing.assert_array_equal(seq.read_images([0, 1])[..., 0], np.stack([image, 255 - image]))
-    np.testing.assert_array_equal(seq.read_depth([0, 1]), np.stack([depth, depth]))
+    np.testing.assert_array_equal(seq.read_depth([0, 1]), np.stack([depth, 2 * depth]))
     seq.close()
     with h5py.File(path) as f:
         mask, stored = f["frames/image"].id.read_direct_chunk((0, 0, 0, 0))
