@@ -15,6 +15,8 @@ from depthbench.datasets.validate import validate_file
 from depthbench.synthetic.rigs import rig_for
 from depthbench.synthetic.sequence import SyntheticSequence, sequence_specs
 
+from .conftest import assert_same_frame_chunks
+
 FRAMES = 5
 
 
@@ -104,10 +106,7 @@ def test_workers_render_the_same_gt_depth(asl, asl_h5, tmp_path):
         assert (a["frames/depth"][()] > 0).mean() > 0.9
         for name in ("frames/image", "frames/depth", "frames/t_ns", "poses/gt"):
             np.testing.assert_array_equal(a[name][()], b[name][()], err_msg=name)
-        for name in ("frames/image", "frames/depth"):
-            for i in range(len(a[name])):
-                index = (i,) + (0,) * (a[name].ndim - 1)
-                assert a[name].id.read_direct_chunk(index) == b[name].id.read_direct_chunk(index), (name, i)
+        assert_same_frame_chunks(a, b)
 
 
 def test_asl_imu_is_kept(asl, asl_h5):

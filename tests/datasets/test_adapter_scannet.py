@@ -23,6 +23,8 @@ from depthbench.synthetic.native import synthesize
 from depthbench.synthetic.native.scannet import color_camera, lost_frame_index
 from depthbench.synthetic.sequence import SyntheticSequence, sequence_specs
 
+from .conftest import assert_same_frame_chunks
+
 SCENE = "scene0000_00"
 FRAMES = 6
 LOST = lost_frame_index(FRAMES)  # frame 3
@@ -129,10 +131,7 @@ def test_workers_give_the_same_sample(native, converted, tmp_path):
             np.testing.assert_array_equal(a[name][()], b[name][()], err_msg=name)
         # the workers compress the images and depths: every stored chunk is the one the writing
         # process makes
-        for name in ("frames/image", "frames/depth"):
-            for i in range(len(a[name])):
-                index = (i,) + (0,) * (a[name].ndim - 1)
-                assert a[name].id.read_direct_chunk(index) == b[name].id.read_direct_chunk(index), (name, i)
+        assert_same_frame_chunks(a, b)
 
 
 def test_sample_is_seeded_by_the_frame_not_its_position(native, converted, tmp_path):
