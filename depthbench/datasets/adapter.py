@@ -24,7 +24,8 @@ from __future__ import annotations
 
 import multiprocessing as mp
 from collections import Counter
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -435,14 +436,40 @@ _WORKER: dict = {}
 
 
 def _worker_init(work: _FrameWork, one_blas_thread: bool = False) -> None:
-    """Hold ``work`` for :func:`_process`; in a worker process (``one_blas_thread``), limit numpy's
-    BLAS to one thread: OpenBLAS threads spin while they wait, so two workers with two BLAS
-    threads each (the GT-depth render's point transform) took longer than one worker."""
+    """Hold ``work`` for :func:`_process` (``one_blas_thread``: see :func:`_processed_frames`)."""
     _WORKER["work"] = work
     if one_blas_thread:
         from threadpoolctl import threadpool_limits
 
         threadpool_limits(1, user_api="blas")
+
+
+@contextmanager
+def _processed_frames(items: list, work: _FrameWork, workers: int, encoder) -> Iterator[Iterator[tuple]]:
+    """The frames of ``items`` (``(i, ref)``) through :func:`_process`, in order: in this process,
+    or in ``workers`` processes that also compress the chunks with ``encoder``.
+
+    The workers' numpy BLAS runs at one thread for the whole conversion: OpenBLAS threads spin
+    while they wait, and two workers with two BLAS threads each (the GT-depth render's point
+    transform) took longer than one worker. The limit is set once here, before the workers
+    start, and lifted after they end: forked workers inherit it (spawned ones set it again when
+    they start). Setting it in each forked worker, or lifting it in this process while they
+    worked, cost 0.05 to 0.1 s of a 0.6 s conversion.
+    """
+    if workers <= 1:
+        _worker_init(work)
+        yield map(_process, items)
+        return
+    from threadpoolctl import threadpool_limits
+
+    ctx = mp.get_context("fork" if "fork" in mp.get_all_start_methods() else "spawn")
+    with threadpool_limits(1, user_api="blas"):
+        pool = ctx.Pool(workers, initializer=_worker_init,
+                        initargs=(replace(work, encoder=encoder), ctx.get_start_method() != "fork"))
+        try:
+            yield pool.imap(_process, items, chunksize=4)
+        finally:
+            pool.terminate()
 
 
 def _ref_where(ref) -> str:
@@ -586,28 +613,16 @@ def convert(adapter: Adapter, source: SourceSequence, out_root: Path, options: P
         work = _FrameWork(native.load_frame, pipeline, source.path, sparse=native.sparse,
                           depth_renderer=native.depth_renderer if gt is not None else None,
                           T_world_cam_gt=gt.T_world_cam if gt is not None else None)
-        pool = None
-        items = list(enumerate(native.refs))
-        if options.workers > 1:
-            ctx = mp.get_context("fork" if "fork" in mp.get_all_start_methods() else "spawn")
-            # the workers also compress the chunks, so that this process only stores them
-            pool = ctx.Pool(options.workers, initializer=_worker_init,
-                            initargs=(replace(work, encoder=writer.encoder), True))
-            frames = pool.imap(_process, items, chunksize=4)
-        else:
-            _worker_init(work)
-            frames = map(_process, items)
         bar = tqdm(total=len(native.refs), desc=native.name, unit="frame", disable=not progress, leave=False)
         try:
-            for i, (image, depth, sparse, image_chunk, depth_chunk) in enumerate(frames):
-                poses = {name: src.T_world_cam[i] for name, src in native.poses.items()}
-                writer.add_frame(int(native.t_ns[i]), image, depth_m=depth, poses=poses, sparse=sparse,
-                                 image_chunk=image_chunk, depth_chunk=depth_chunk)
-                bar.update()
+            with _processed_frames(list(enumerate(native.refs)), work, options.workers, writer.encoder) as frames:
+                for i, (image, depth, sparse, image_chunk, depth_chunk) in enumerate(frames):
+                    poses = {name: src.T_world_cam[i] for name, src in native.poses.items()}
+                    writer.add_frame(int(native.t_ns[i]), image, depth_m=depth, poses=poses, sparse=sparse,
+                                     image_chunk=image_chunk, depth_chunk=depth_chunk)
+                    bar.update()
         finally:
             bar.close()
-            if pool is not None:
-                pool.terminate()
         if native.imu is not None and len(native.imu):
             writer.add_imu(native.imu.t_ns, native.imu.gyro, native.imu.accel)
         if native.splits is not None:
