@@ -22,6 +22,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numpy as np
 import torch
 import torch.nn.functional as F
 
@@ -40,6 +41,7 @@ __all__ = [
     "aligned_batch",
     "align_prediction",
     "masked_median",
+    "masked_median_batched",
     "median_ratios",
     "lsq_inverse_fit",
     "resize_prediction",
@@ -161,12 +163,40 @@ def _window(pred: torch.Tensor, gt: torch.Tensor, protocol: EvalProtocol):
 def masked_median(x: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
     """Per-frame median of the masked values, numpy's definition (mean of the two middle values).
 
+    NaN values are not counted (as a masked-out value). On a CPU each frame's two middle values
+    are selected with ``np.partition`` from its counted values alone; elsewhere the batch goes
+    through one ``nanmedian`` (:func:`masked_median_batched`). Both select the same two order
+    statistics, so they return the same bits.
+
     Args:
         x: (B, ...) float.
         mask: (B, ...) bool, True = counted.
     Returns:
-        (B,) float64; NaN for a frame with no counted value.
+        (B,) float64 on x's device; NaN for a frame with no counted value.
     """
+    if x.device.type != "cpu" or x.dtype not in (torch.float32, torch.float64):
+        return masked_median_batched(x, mask)
+    B = x.shape[0]
+    values = x.detach().reshape(B, -1).numpy()
+    keep = mask.reshape(B, -1).numpy()
+    out = np.full(B, math.nan)
+    for b in range(B):
+        v = values[b][keep[b]]
+        if v.dtype.kind == "f":
+            v = v[~np.isnan(v)]
+        n = v.size
+        if n == 0:
+            continue
+        lo, hi = (n - 1) // 2, n // 2
+        part = np.partition(v, [lo, hi] if hi != lo else lo)
+        out[b] = (float(part[lo]) + float(part[hi])) / 2
+    return torch.from_numpy(out)
+
+
+def masked_median_batched(x: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+    """:func:`masked_median` of the whole batch at once (one ``nanmedian`` per middle value):
+    the form for GPUs, where one batched kernel beats a loop over frames. Arguments and result
+    as :func:`masked_median`'s."""
     B = x.shape[0]
     nan = torch.tensor(math.nan, dtype=x.dtype, device=x.device)
     v = torch.where(mask, x, nan).reshape(B, -1)
@@ -204,25 +234,42 @@ def lsq_inverse_fit(pred_inv: torch.Tensor, gt: torch.Tensor, valid: torch.Tenso
     Returns:
         (scale, shift): two (B,) float64 tensors. Where the prediction is constant over the valid
         pixels (zero variance) the fit is the constant ``s = 0, t = mean(1/gt)``; with no valid
-        pixel both are NaN.
+        pixel the shift is NaN (and the scale 0), so every depth of the fit is NaN.
     """
+    # The values and every row sum are those of the formula written out
+    # (:func:`depthbench.metrics.reference.reference_lsq_inverse_fit`, tested bit for bit); the
+    # float64 rows are worked in place, since a fresh (B, N) float64 temporary per step costs more
+    # than its arithmetic.
     B = gt.shape[0]
     m = valid.reshape(B, -1)
     w = m.double()
     n = w.sum(1)
-    zero = torch.zeros((), dtype=torch.float64, device=gt.device)
-    x = torch.where(m, pred_inv.reshape(B, -1).double(), zero)
-    y = torch.where(m, gt.reshape(B, -1).double(), torch.ones((), dtype=torch.float64, device=gt.device))
-    y = torch.where(m, y.reciprocal(), zero)
+    zero = torch.zeros((), dtype=pred_inv.dtype, device=gt.device)
+    x = torch.where(m, pred_inv.reshape(B, -1), zero).double()  # converting after the where: same values
+    y = gt.reshape(B, -1).to(torch.float64, copy=True).reciprocal_()  # 1/0 = inf where invalid, zeroed next
+    y.masked_fill_(~m, 0.0)
     mx = x.sum(1) / n
     my = y.sum(1) / n
-    dx = (x - mx[:, None]) * w
-    dy = (y - my[:, None]) * w
-    sxx = (dx * dx).sum(1)
-    sxy = (dx * dy).sum(1)
+    dx = x.sub_(mx[:, None]).mul_(w)
+    dy = y.sub_(my[:, None]).mul_(w)
+    sxx = torch.mul(dx, dx, out=w).sum(1)
+    sxy = dx.mul_(dy).sum(1)
+    zero = torch.zeros((), dtype=torch.float64, device=gt.device)
     scale = torch.where(sxx > 0, sxy / torch.where(sxx > 0, sxx, torch.ones_like(sxx)), zero)
     shift = my - scale * mx
     return scale, shift
+
+
+def _inverse_fit_depth(x: torch.Tensor, s: torch.Tensor, t: torch.Tensor, protocol: EvalProtocol) -> torch.Tensor:
+    """Depth of the fitted inverse depth ``s * x + t`` (clipped to the protocol's range): (B, H, W)
+    float64 from x (B, H, W) float and s, t (B,) float64. Worked in place on one float64 copy;
+    the same values as ``_to_depth((x.double() * s + t).clamp(...))``."""
+    z = x.to(torch.float64, copy=True).mul_(s[:, None, None]).add_(t[:, None, None])
+    if protocol.clip_pred:
+        lo, hi = protocol.pred_range_m
+        z.clamp_(1.0 / hi, 1.0 / lo)
+    far = ~(z > 0)  # a non-positive (or NaN) inverse depth is infinitely far, as in _to_depth
+    return z.reciprocal_().masked_fill_(far, math.inf)
 
 
 def _align(pred: torch.Tensor, gt: torch.Tensor, protocol: EvalProtocol, scale, pred_inverse: bool):
@@ -237,10 +284,7 @@ def _align(pred: torch.Tensor, gt: torch.Tensor, protocol: EvalProtocol, scale, 
             raise ShapeError("an external scale cannot be combined with scaling 'lsq-inv'")
         x = p if pred_inverse else p.reciprocal()
         s, t = lsq_inverse_fit(x, g, _valid(g, protocol))
-        lo, hi = protocol.pred_range_m
-        z = x.double() * s[:, None, None] + t[:, None, None]
-        z = z.clamp(1.0 / hi, 1.0 / lo) if protocol.clip_pred else z
-        return _to_depth(z).to(p.dtype), g, None, s, t
+        return _inverse_fit_depth(x, s, t, protocol).to(p.dtype), g, None, s, t
     if pred_inverse:
         p = _to_depth(p)
     if scale is not None:
@@ -281,9 +325,7 @@ def align_prediction(pred: torch.Tensor, gt: torch.Tensor, protocol: EvalProtoco
     lo, hi = protocol.pred_range_m
     if protocol.scaling == "lsq-inv":
         x = full if pred_inverse else full.reciprocal()
-        z = x.double() * s[:, None, None] + t[:, None, None]
-        z = z.clamp(1.0 / hi, 1.0 / lo) if protocol.clip_pred else z
-        out = _to_depth(z).to(full.dtype)
+        out = _inverse_fit_depth(x, s, t, protocol).to(full.dtype)
     else:
         out = _to_depth(full) if pred_inverse else full
         if frame_scale is not None:
@@ -352,6 +394,7 @@ def depth_metrics(pred: torch.Tensor, gt: torch.Tensor, protocol: EvalProtocol, 
     # Each chunk's per-frame sums are written into one table (no small tensor per sum) and folded
     # into float64 chunk by chunk afterwards, in the same order as a running sum would be.
     starts = range(0, rows, step)
+    one = torch.ones((), dtype=dtype, device=g.device)
     table = torch.zeros((len(starts), len(_SUMS), B), dtype=dtype, device=g.device)
     for ci, r in enumerate(starts):
         row = table[ci]
@@ -379,11 +422,12 @@ def depth_metrics(pred: torch.Tensor, gt: torch.Tensor, protocol: EvalProtocol, 
             put("clipped", torch.ne(bp, raw, out=bo).mul_(bm))
         # Invalid pixels become gt = pred = 1 (x*1 + 0 and x*0 + 1 are exact): every error term
         # is exactly 0 there, and the one count each adds below (ratio 1 < threshold) is subtracted.
-        om = torch.mul(bm, -1.0, out=bo).add_(1.0)
-        # GT NaN/inf are zeroed first so that x*0 stays 0 in invalid pixels
-        torch.nan_to_num(gsrc, nan=0.0, posinf=0.0, neginf=0.0, out=bg).mul_(bm).add_(om)
+        om = torch.sub(one, bm, out=bo)
+        # GT NaN/inf are zeroed first so that x*0 stays 0 in invalid pixels; addcmul's om + x*m
+        # is exact in both cases (x*1 + 0, x*0 + 1), so it equals a multiply and then an add
+        torch.addcmul(om, torch.nan_to_num(gsrc, nan=0.0, posinf=0.0, neginf=0.0, out=bg), bm, out=bg)
         if protocol.clip_pred:  # the clipped prediction is finite: x*0 + 1 is exact
-            bp.mul_(bm).add_(om)
+            torch.addcmul(om, bp, bm, out=bp)
         else:  # NaN x 0 would leak NaN into invalid pixels
             torch.where(bm > 0, bp, om, out=bp)
         d = torch.sub(bg, bp, out=ba)
@@ -438,10 +482,23 @@ def depth_metrics(pred: torch.Tensor, gt: torch.Tensor, protocol: EvalProtocol, 
     return out
 
 
+#: Pixels per chunk of :func:`depth_bin_sums` (within one frame): its float64 temporaries of 2^16
+#: values (512 KiB each) stay in a core's L2 cache. Measured in benchmarks/bench_metrics.py.
+BIN_CHUNK_PIXELS = 1 << 16
+
+
 @torch.no_grad()
 def depth_bin_sums(pred: torch.Tensor, gt: torch.Tensor, protocol: EvalProtocol, edges_m, *, scale=None,
                    pred_inverse: bool = False, aligned: tuple | None = None) -> dict[str, torch.Tensor]:
     """Error sums per GT-depth bin over all valid pixels of a batch (pooled over pixels).
+
+    On a CPU the pixels are visited frame by frame in row-major order, in chunks of rows, and each
+    bin's sums are accumulated in float64 in that order (``index_add_`` onto running sums, one
+    value after another). That is the order of one ``bincount`` over the whole flattened batch, so
+    the sums are bit for bit those of the whole-batch form
+    (:func:`depthbench.metrics.reference.reference_depth_bin_sums`, tested), with the temporaries
+    of one chunk instead of the batch's. On a GPU the batch is one piece (fewer kernel launches;
+    its atomic adds have no fixed order anyway).
 
     Args:
         pred, gt, protocol, scale, pred_inverse, aligned: as :func:`depth_metrics`.
@@ -454,42 +511,70 @@ def depth_bin_sums(pred: torch.Tensor, gt: torch.Tensor, protocol: EvalProtocol,
     if aligned is None:
         aligned = aligned_batch(pred, gt, protocol, scale=scale, pred_inverse=pred_inverse)
     p, g, frame_scale, _, _ = aligned
-    edges = torch.as_tensor(edges_m, dtype=torch.float64, device=g.device)
+    edges = _check_edges(edges_m, g.device)
+    dtype = torch.promote_types(p.dtype, g.dtype)
+    k = edges.numel() - 1
+    edge_list = edges.tolist()
+    # A pixel's slot is the number of edges at or below its GT: 0 below the first edge, k + 1 at
+    # or above the last, 1..k the bins. Invalid pixels go to slot 0. Comparing in float32 is the
+    # float64 comparison when every edge is a float32 value (the default 1 m edges are).
+    exact32 = g.dtype == torch.float32 and all(float(np.float32(e)) == e for e in edge_list)
+    first = edge_list[0]
+    unit_edges = (g.dtype in (torch.float32, torch.float64) and (exact32 or g.dtype == torch.float64)
+                  and first == math.floor(first) and abs(first) + k < 2**24
+                  and all(e == first + i for i, e in enumerate(edge_list)))
+    scale_col = None if frame_scale is None else frame_scale.to(dtype)[:, None, None]
+    lo, hi = protocol.pred_range_m
+    B, rows, width = g.shape
+    sums = torch.zeros((3, k + 2), dtype=torch.float64, device=g.device)  # abs_rel, sq_rel, sq
+    counts = torch.zeros((k + 2, 2), dtype=torch.int64, device=g.device)  # per slot: outliers, inliers
+    # pieces in the batch's row-major order: rows of one frame on a CPU, the whole batch elsewhere
+    if _bins_in_chunks(g.device):
+        step = max(1, BIN_CHUNK_PIXELS // max(1, width))
+        pieces = [(slice(b, b + 1), slice(r, r + step)) for b in range(B) for r in range(0, rows, step)]
+    else:
+        pieces = [(slice(None), slice(None))]
+    for frames, band in pieces:
+        gc = g[frames, band].to(dtype)
+        pc = p[frames, band].to(dtype)
+        if scale_col is not None:
+            pc = pc * scale_col[frames]
+        if protocol.clip_pred:
+            pc = pc.clamp(lo, hi)
+        cmp = gc if exact32 or gc.dtype == torch.float64 else gc.double()
+        valid = _valid(gc, protocol)
+        if unit_edges:  # edges e0, e0 + 1, ..., e0 + k: the slot is floor(gt) - e0 + 1, clamped (exact)
+            slot = cmp.floor().clamp_(first - 1, first + k).sub_(first - 1).nan_to_num_(0.0).mul_(valid)
+        elif k < 255:  # counted edge by edge: faster than a binary search
+            slot = torch.zeros(gc.shape, dtype=torch.uint8, device=g.device)
+            for edge in edge_list:
+                slot.add_(cmp >= edge)
+            slot.mul_(valid)
+        else:
+            slot = torch.bucketize(cmp.double(), edges, right=True).mul_(valid)
+        idx = slot.flatten().long()
+        gv = gc.double().flatten()
+        pv = pc.double().flatten()
+        d = gv - pv
+        inlier = torch.maximum(gv / pv, pv / gv) < DELTA_THRESHOLDS[0]
+        # the two counts, exact in any order: one bincount of 2 * slot + inlier
+        counts += torch.bincount(idx * 2 + inlier, minlength=2 * (k + 2)).view(k + 2, 2)
+        sums[0].index_add_(0, idx, d.abs_().div_(gv))
+        d = torch.sub(gv, pv, out=d).mul_(d)
+        sums[2].index_add_(0, idx, d)
+        sums[1].index_add_(0, idx, d.div_(gv))
+    bins = slice(1, k + 1)
+    return {"n": counts[bins].sum(1).double(), "abs_rel": sums[0, bins].clone(), "sq_rel": sums[1, bins].clone(),
+            "sq": sums[2, bins].clone(), "c1": counts[bins, 1].double()}
+
+
+def _bins_in_chunks(device: torch.device) -> bool:
+    """Whether :func:`depth_bin_sums` works chunk by chunk on ``device`` (a CPU) or in one piece."""
+    return device.type == "cpu"
+
+
+def _check_edges(edges_m, device) -> torch.Tensor:
+    edges = torch.as_tensor(edges_m, dtype=torch.float64, device=device)
     if edges.ndim != 1 or edges.numel() < 2 or not bool((edges[1:] > edges[:-1]).all()):
         raise ShapeError(f"edges_m: expected at least 2 increasing values, got {edges.tolist()}")
-    dtype = torch.promote_types(p.dtype, g.dtype)
-    g = g.to(dtype)
-    p = p.to(dtype)
-    if frame_scale is not None:
-        p = p * frame_scale.to(dtype)[:, None, None]
-    if protocol.clip_pred:
-        lo, hi = protocol.pred_range_m
-        p = p.clamp(lo, hi)
-    v = _valid(g, protocol)
-    k = edges.numel() - 1
-    gv = g.double()
-    pv = p.double()
-    # every pixel that counts nowhere (invalid, or outside every bin) goes to an extra last bin
-    # that is dropped: the other bins add the same values in the same order as over the valid
-    # pixels alone, without gathering them first
-    if k < 255:  # bin = (edges at or below gt) - 1, counted edge by edge: faster than a binary search
-        count = torch.zeros(gv.shape, dtype=torch.uint8, device=g.device)
-        for edge in edges.tolist():
-            count.add_(gv >= edge)
-        b = count.long() - 1
-    else:
-        b = torch.bucketize(gv, edges, right=True) - 1
-    b = torch.where(v & (b >= 0) & (b < k), b, k)
-    d = gv - pv
-    th = torch.maximum(gv / pv, pv / gv)
-
-    def total(w):
-        return torch.bincount(b.flatten(), weights=w.flatten(), minlength=k + 1)[:k].double()
-
-    return {
-        "n": torch.bincount(b.flatten(), minlength=k + 1)[:k].double(),
-        "abs_rel": total(d.abs() / gv),
-        "sq_rel": total(d * d / gv),
-        "sq": total(d * d),
-        "c1": total((th < DELTA_THRESHOLDS[0]).double()),
-    }
+    return edges

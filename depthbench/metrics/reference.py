@@ -1,8 +1,12 @@
-"""A plain per-frame numpy reference of the metrics (monodepth2's way), in float64.
+"""References for the metrics engine: a plain per-frame numpy form of the metrics (monodepth2's
+way, in float64), and the earlier forms of the depth-bin sums (whole batch at once) and of the
+inverse-depth least-squares fit (a fresh temporary per step).
 
-It exists to check the torch engine (:func:`depthbench.metrics.depth.depth_metrics`), which must
-give the same numbers, and as the baseline of ``benchmarks/bench_metrics.py``. Nothing else should
-call it: evaluation goes through the engine. It takes predictions already at the GT size.
+They exist to check the torch engine (:func:`depthbench.metrics.depth.depth_metrics`,
+:func:`depthbench.metrics.depth.depth_bin_sums`, :func:`depthbench.metrics.depth.lsq_inverse_fit`),
+which must give the same numbers (the last two the same bits), and as the
+baselines of ``benchmarks/bench_metrics.py``. Nothing else should call them: evaluation goes
+through the engine. The numpy form takes predictions already at the GT size.
 """
 
 from __future__ import annotations
@@ -13,7 +17,7 @@ import numpy as np
 
 from depthbench.metrics.protocol import EvalProtocol
 
-__all__ = ["compute_errors", "reference_frame_metrics"]
+__all__ = ["compute_errors", "reference_frame_metrics", "reference_depth_bin_sums", "reference_lsq_inverse_fit"]
 
 
 def compute_errors(gt: np.ndarray, pred: np.ndarray) -> dict[str, float]:
@@ -99,3 +103,68 @@ def reference_frame_metrics(pred: np.ndarray, gt: np.ndarray, protocol: EvalProt
     out = compute_errors(g, p)
     out.update(n_valid=int(g.size), scale=ratio, shift=shift)
     return out
+
+
+def reference_depth_bin_sums(pred, gt, protocol: EvalProtocol, edges_m, *, scale=None, pred_inverse: bool = False):
+    """The depth-bin sums of the whole batch at once, as :func:`depthbench.metrics.depth.depth_bin_sums`
+    computed them before it worked chunk by chunk: every pixel's bin (valid pixels outside every
+    bin and invalid ones into a dropped extra bin) and one ``bincount`` per sum over the flattened
+    batch. Arguments and result as that function's; it must return the same bits."""
+    import torch
+
+    from depthbench.metrics.depth import DELTA_THRESHOLDS, aligned_batch
+
+    p, g, frame_scale, _, _ = aligned_batch(pred, gt, protocol, scale=scale, pred_inverse=pred_inverse)
+    edges = torch.as_tensor(edges_m, dtype=torch.float64, device=g.device)
+    dtype = torch.promote_types(p.dtype, g.dtype)
+    g = g.to(dtype)
+    p = p.to(dtype)
+    if frame_scale is not None:
+        p = p * frame_scale.to(dtype)[:, None, None]
+    if protocol.clip_pred:
+        lo, hi = protocol.pred_range_m
+        p = p.clamp(lo, hi)
+    v = (g > protocol.min_depth_m) & (g < protocol.max_depth_m)
+    k = edges.numel() - 1
+    gv = g.double()
+    pv = p.double()
+    b = torch.bucketize(gv, edges, right=True) - 1
+    b = torch.where(v & (b >= 0) & (b < k), b, k)
+    d = gv - pv
+    th = torch.maximum(gv / pv, pv / gv)
+
+    def total(w):
+        return torch.bincount(b.flatten(), weights=w.flatten(), minlength=k + 1)[:k].double()
+
+    return {
+        "n": torch.bincount(b.flatten(), minlength=k + 1)[:k].double(),
+        "abs_rel": total(d.abs() / gv),
+        "sq_rel": total(d * d / gv),
+        "sq": total(d * d),
+        "c1": total((th < DELTA_THRESHOLDS[0]).double()),
+    }
+
+
+def reference_lsq_inverse_fit(pred_inv, gt, valid):
+    """:func:`depthbench.metrics.depth.lsq_inverse_fit` written out as a formula, one fresh
+    float64 temporary per step (how it was computed before it worked in place); it must return
+    the same bits."""
+    import torch
+
+    B = gt.shape[0]
+    m = valid.reshape(B, -1)
+    w = m.double()
+    n = w.sum(1)
+    zero = torch.zeros((), dtype=torch.float64, device=gt.device)
+    x = torch.where(m, pred_inv.reshape(B, -1).double(), zero)
+    y = torch.where(m, gt.reshape(B, -1).double(), torch.ones((), dtype=torch.float64, device=gt.device))
+    y = torch.where(m, y.reciprocal(), zero)
+    mx = x.sum(1) / n
+    my = y.sum(1) / n
+    dx = (x - mx[:, None]) * w
+    dy = (y - my[:, None]) * w
+    sxx = (dx * dx).sum(1)
+    sxy = (dx * dy).sum(1)
+    scale = torch.where(sxx > 0, sxy / torch.where(sxx > 0, sxx, torch.ones_like(sxx)), zero)
+    shift = my - scale * mx
+    return scale, shift
