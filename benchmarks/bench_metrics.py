@@ -10,6 +10,16 @@ All three run in the same process on the same in-memory frames:
 It prints frames/s of each, the ratios, and the largest difference between the engine's and the
 loop's frame-averaged metrics (they must agree to 1e-6).
 
+It then times what the evaluation computes beside the metrics, each against the earlier form it
+replaced, on the same batches (the results must be equal bit for bit):
+
+- the error-against-depth bin sums (``depth_bin_sums``, chunked) against the whole-batch
+  ``bincount`` form (``reference_depth_bin_sums``);
+- the per-frame medians of median scaling (``masked_median``, selection per frame) against one
+  batched ``nanmedian`` (``masked_median_batched``);
+- the lsq-inv fit (``lsq_inverse_fit``, in place) against the formula written out
+  (``reference_lsq_inverse_fit``).
+
     python benchmarks/bench_metrics.py                 # 2,000 frames of 480 x 640
     python benchmarks/bench_metrics.py --frames 200    # quicker
 """
@@ -24,6 +34,15 @@ import numpy as np
 import torch
 
 from depthbench.metrics import EIGEN_METRICS, EvalProtocol, depth_metrics
+from depthbench.metrics.depth import (
+    aligned_batch,
+    depth_bin_sums,
+    lsq_inverse_fit,
+    masked_median,
+    masked_median_batched,
+)
+from depthbench.metrics.evaluate import default_bin_edges
+from depthbench.metrics.reference import reference_depth_bin_sums, reference_lsq_inverse_fit
 
 
 def make_frames(n: int, h: int, w: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
@@ -79,6 +98,42 @@ def floor(gt: np.ndarray, pred: np.ndarray, batch: int) -> float:
     return total
 
 
+def extras(gt: np.ndarray, pred: np.ndarray, batch: int, repeat: int) -> dict:
+    """Seconds per frame of each evaluation extra and of its earlier form, and whether they agree
+    bit for bit (every batch of the frames, the default median protocol and 1 m bins)."""
+    protocol = EvalProtocol(scaling="median")
+    edges = default_bin_edges(protocol)
+    batches = [(torch.from_numpy(pred[s : s + batch]), torch.from_numpy(gt[s : s + batch]))
+               for s in range(0, len(gt), batch)]
+    aligned = [aligned_batch(p, g, protocol) for p, g in batches]
+    valid = [(g > protocol.min_depth_m) & (g < protocol.max_depth_m) for _, g in batches]
+
+    def bins(fn):
+        return [fn(p, g, protocol, edges) if fn is reference_depth_bin_sums
+                else fn(p, g, protocol, edges, aligned=a) for (p, g), a in zip(batches, aligned, strict=True)]
+
+    def medians(fn):
+        return [fn(p, v) for (p, _), v in zip(batches, valid, strict=True)]
+
+    def fits(fn):
+        return [torch.stack(fn(p.reciprocal(), g, v)) for (p, g), v in zip(batches, valid, strict=True)]
+
+    def same(a, b):
+        if isinstance(a, dict):
+            return all(torch.equal(a[k], b[k]) for k in a)
+        return torch.equal(a.nan_to_num(-1.0), b.nan_to_num(-1.0))
+
+    out = {}
+    for name, run, new, old in (("depth bins", bins, depth_bin_sums, reference_depth_bin_sums),
+                                ("median scaling's medians", medians, masked_median, masked_median_batched),
+                                ("lsq-inv fit", fits, lsq_inverse_fit, reference_lsq_inverse_fit)):
+        got, t_new = timed(repeat, run, new)
+        want, t_old = timed(repeat, run, old)
+        out[name] = {"new_ms_per_frame": 1e3 * t_new / len(gt), "old_ms_per_frame": 1e3 * t_old / len(gt),
+                     "speedup": t_old / t_new, "bit_equal": all(same(a, b) for a, b in zip(got, want, strict=True))}
+    return out
+
+
 def timed(repeat: int, fn, *args):
     """Result and the best wall time of ``repeat`` runs (the least disturbed by other load)."""
     best = float("inf")
@@ -99,8 +154,12 @@ def main() -> None:
     ap.add_argument("--repeat", type=int, default=3, help="best of this many timings (default 3)")
     ap.add_argument("--threads", type=int, default=None,
                     help="torch threads for the engine and the floor (default: torch's choice)")
+    ap.add_argument("--extras-frames", type=int, default=160,
+                    help="frames for the bins / medians / fit figures (default 160)")
     ap.add_argument("--json", action="store_true", help="print the results as one JSON object")
     args = ap.parse_args()
+    if args.extras_frames < 1:
+        ap.error(f"--extras-frames: expected at least 1, got {args.extras_frames}")
 
     gt, pred = make_frames(args.frames, args.height, args.width, args.seed)
     protocol = EvalProtocol()
@@ -127,12 +186,17 @@ def main() -> None:
             "max_rel_diff": float((diff / np.maximum(np.abs(ref), 1.0)).max()),
         }
     torch.set_num_threads(threads)
+    n_extra = min(n, args.extras_frames)
+    extra = extras(gt[:n_extra], pred[:n_extra], args.batch, args.repeat)
     result = {"frames": n, "height": args.height, "width": args.width, "batch": args.batch,
               "repeat": args.repeat, "numpy_loop_fps": n / t_numpy,
               "by_torch_threads": {str(k): v for k, v in runs.items()},
-              "means_numpy": dict(zip(EIGEN_METRICS, ref.tolist(), strict=True))}
+              "means_numpy": dict(zip(EIGEN_METRICS, ref.tolist(), strict=True)),
+              "extras_frames": n_extra, "extras": extra}
     if args.json:
         print(json.dumps(result, indent=2))
+        if not all(r["bit_equal"] for r in extra.values()):
+            raise SystemExit("an evaluation extra differs from its earlier form")
         return
     print(f"{n} frames of {args.height}x{args.width}, batch {args.batch}, best of {args.repeat}")
     print(f"  numpy loop (7 metrics, monodepth2's way, 1 thread)  {result['numpy_loop_fps']:8.1f} frames/s")
@@ -144,6 +208,13 @@ def main() -> None:
         print(f"    engine / numpy loop          {r['engine_over_numpy']:8.2f} x")
         print(f"    engine / floor               {r['engine_over_floor']:8.3f} (fraction of the floor reached)")
         print(f"    max |engine - numpy| of the 7 means  {r['max_abs_diff']:.2e} ({same})")
+    print(f"  beside the metrics ({n_extra} frames, torch threads = {threads}), against the earlier form:")
+    for name, r in extra.items():
+        same = "equal bit for bit" if r["bit_equal"] else "DIFFERENT"
+        print(f"    {name:26s} {r['new_ms_per_frame']:7.2f} ms/frame against {r['old_ms_per_frame']:7.2f}"
+              f"  {r['speedup']:5.2f} x  ({same})")
+    if not all(r["bit_equal"] for r in extra.values()):
+        raise SystemExit("an evaluation extra differs from its earlier form")
 
 
 if __name__ == "__main__":
