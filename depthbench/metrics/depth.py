@@ -178,7 +178,7 @@ def masked_median(x: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
         return masked_median_batched(x, mask)
     B = x.shape[0]
     values = x.detach().reshape(B, -1).numpy()
-    keep = mask.reshape(B, -1).numpy()
+    keep = mask.reshape(B, -1).to(torch.bool).numpy()
     out = np.full(B, math.nan)
     for b in range(B):
         v = values[b][keep[b]]

@@ -4,9 +4,9 @@ inverse-depth least-squares fit (a fresh temporary per step).
 
 They exist to check the torch engine (:func:`depthbench.metrics.depth.depth_metrics`,
 :func:`depthbench.metrics.depth.depth_bin_sums`, :func:`depthbench.metrics.depth.lsq_inverse_fit`),
-which must give the same numbers (the last two the same bits), and as the
-baselines of ``benchmarks/bench_metrics.py``. Nothing else should call them: evaluation goes
-through the engine. The numpy form takes predictions already at the GT size.
+which must give the same numbers (the last two the same bits), and as the baselines of
+``benchmarks/bench_metrics.py``. Nothing else should call them: evaluation goes through the
+engine. The numpy form takes predictions already at the GT size.
 """
 
 from __future__ import annotations
