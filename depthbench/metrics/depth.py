@@ -234,7 +234,7 @@ def lsq_inverse_fit(pred_inv: torch.Tensor, gt: torch.Tensor, valid: torch.Tenso
     Returns:
         (scale, shift): two (B,) float64 tensors. Where the prediction is constant over the valid
         pixels (zero variance) the fit is the constant ``s = 0, t = mean(1/gt)``; with no valid
-        pixel the shift is NaN (and the scale 0), so every depth of the fit is NaN.
+        pixel the shift is NaN and the scale 0 (such a frame has no metric: all are NaN).
     """
     # The values and every row sum are those of the formula written out
     # (:func:`depthbench.metrics.reference.reference_lsq_inverse_fit`, tested bit for bit); the
