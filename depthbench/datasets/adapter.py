@@ -458,7 +458,11 @@ def _processed_frames(items: list, work: _FrameWork, workers: int, encoder) -> I
     """
     if workers <= 1:
         _worker_init(work)
-        yield map(_process, items)
+        try:
+            yield map(_process, items)
+        finally:
+            # this process's frame work (its loaders, a room scan's renderer) ends with the conversion
+            _WORKER.pop("work", None)
         return
     from threadpoolctl import threadpool_limits
 

@@ -109,6 +109,16 @@ def test_workers_render_the_same_gt_depth(asl, asl_h5, tmp_path):
         assert_same_frame_chunks(a, b)
 
 
+def test_one_process_conversion_lets_go_of_its_frame_work(asl, tmp_path):
+    # the frame work holds the loaders and a room scan's renderer (200k points in the demo): it is
+    # dropped when the conversion ends, not kept until the next one
+    from depthbench.datasets import adapter
+
+    assert prepare(asl, tmp_path) == 0
+    assert "work" not in adapter._WORKER
+    assert (tmp_path / "euroc" / "V1_01_easy.h5").exists()
+
+
 def test_asl_imu_is_kept(asl, asl_h5):
     path = asl / "V1_01_easy" / "mav0" / "imu0" / "data.csv"
     rows = [line.split(",") for line in path.read_text().splitlines()[1:]]
