@@ -195,3 +195,38 @@ def test_traced_inference_keeps_the_eager_copy_when_tracing_fails():
         out = traced(image)
         assert traced.graph_for(image) is None
     torch.testing.assert_close(out["depth"], expected)
+
+
+def test_same_padding_by_cropping_equals_the_padded_copy():
+    from depthbench.methods.networks.layers import Conv2dSame
+
+    g = torch.Generator().manual_seed(0)
+    for kernel, stride, dilation, groups in ((3, 2, 1, 1), (5, 2, 1, 4), (3, 2, 2, 4), (3, 1, 1, 1), (4, 3, 1, 1)):
+        conv = Conv2dSame(4, 8, kernel, stride=stride, dilation=dilation, groups=groups, bias=True).eval()
+        for size in ((16, 24), (15, 23), (17, 9), (5, 7)):
+            x = torch.rand(2, 4, *size, generator=g)
+            for layout in (torch.contiguous_format, torch.channels_last):
+                x = x.contiguous(memory_format=layout)
+                with torch.no_grad():
+                    conv.pad_by_cropping = False
+                    padded = conv(x)
+                    conv.pad_by_cropping = True
+                    cropped = conv(x)
+                assert cropped.shape == padded.shape == (2, 8, -(-size[0] // stride), -(-size[1] // stride))
+                torch.testing.assert_close(cropped, padded, rtol=0, atol=1e-6)
+
+
+def test_midas_small_inference_copy_pads_by_cropping_and_matches_eval_forward():
+    from depthbench.methods.networks.layers import Conv2dSame
+
+    net = build_network("midas_small").eval()
+    copy = inference_network(net)
+    same = [m for m in copy.modules() if isinstance(m, Conv2dSame)]
+    assert len(same) == 5 and all(m.pad_by_cropping for m in same)  # the stem and four stride-2 blocks
+    assert not any(m.pad_by_cropping for m in net.modules() if isinstance(m, Conv2dSame))
+    x = torch.rand(1, 3, 96, 128, generator=torch.Generator().manual_seed(1))
+    with torch.no_grad():
+        want = net(x)
+    with torch.inference_mode():
+        got = copy(x.contiguous(memory_format=torch.channels_last))
+    assert max_relative_difference(got, want) <= 1e-5

@@ -7,6 +7,9 @@ back), without gradients, its weights in ``channels_last`` memory format. The or
 left untouched. Its outputs equal the eval-mode network's to float rounding: the copy is
 checked on a probe image when it is built, and folding is abandoned (the copy keeps its batch
 norms) if the largest difference exceeds :data:`FOLD_TOLERANCE` of the output's largest magnitude.
+The copy's TF-'SAME' convolutions (:class:`~depthbench.methods.networks.layers.Conv2dSame`, in
+EfficientNet) pad inside the convolution and crop instead of padding a copy of their input
+(``pad_by_cropping``; the same values), checked on the same probe.
 
 Which convolution feeds which batch norm is read from one probe forward with hooks: a batch
 norm is folded when its input is the very tensor a ``Conv2d`` returned, unmodified since (an
@@ -38,6 +41,8 @@ import weakref
 
 import torch
 from torch import nn
+
+from depthbench.methods.networks.layers import Conv2dSame
 
 __all__ = ["inference_network", "fold_batchnorm", "inference_threads", "set_inference_threads",
            "max_relative_difference", "FOLD_TOLERANCE", "TracedInference"]
@@ -185,14 +190,18 @@ def inference_network(net: nn.Module, *, fold: bool = True, channels_last: bool 
     fused.eval()
     fused.requires_grad_(False)
     fused.__dict__["_is_inference_copy"] = True
-    if fold and any(isinstance(m, nn.BatchNorm2d) for m in fused.modules()):
+    fold = fold and any(isinstance(m, nn.BatchNorm2d) for m in fused.modules())
+    same = [name for name, m in fused.named_modules() if isinstance(m, Conv2dSame)]
+    if fold or same:
         probe = _probe(fused)
         with torch.no_grad():
             reference = _as_tensor(fused(probe))
-            folded = copy.deepcopy(fused)
-            if fold_batchnorm(folded, probe):
-                if max_relative_difference(_as_tensor(folded(probe)), reference) <= FOLD_TOLERANCE:
-                    fused = folded
+            rewritten = copy.deepcopy(fused)
+            for name in same:
+                rewritten.get_submodule(name).pad_by_cropping = True
+            if (fold_batchnorm(rewritten, probe) if fold else 0) or same:
+                if max_relative_difference(_as_tensor(rewritten(probe)), reference) <= FOLD_TOLERANCE:
+                    fused = rewritten
     if channels_last:
         fused = fused.to(memory_format=torch.channels_last)
     if jit:

@@ -47,10 +47,32 @@ class Conv2dSame(nn.Conv2d):
         super().__init__(in_channels, out_channels, kernel_size, stride=stride, padding=0,
                          dilation=dilation, groups=groups, bias=bias)
 
+    #: Pad inside the convolution and crop its output instead of padding a copy of the input (the
+    #: same values; set on inference copies, see :meth:`forward`).
+    pad_by_cropping = False
+
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        """(B, C_in, H, W) → (B, C_out, ceil(H / stride), ceil(W / stride))."""
-        top, bottom = same_padding(x.shape[-2], self.kernel_size[0], self.stride[0], self.dilation[0])
-        left, right = same_padding(x.shape[-1], self.kernel_size[1], self.stride[1], self.dilation[1])
+        """(B, C_in, H, W) → (B, C_out, ceil(H / stride), ceil(W / stride)).
+
+        With :attr:`pad_by_cropping` the uneven padding ``(before, after)`` of a dimension becomes
+        the convolution's own symmetric padding ``P = before + stride * ceil((after - before) /
+        stride)`` (never less than ``after``, and ``P - before`` a whole number of strides), and the
+        ``(P - before) / stride`` leading outputs are cropped: each kept output reads the same
+        input samples and zeros as with the padded copy, without writing that copy (for the
+        stride-2 depthwise convolutions of EfficientNet, a full-size tensor per call). The extra
+        row and column it computes cost about ``1 / ceil(H / stride)`` of the convolution.
+        """
+        pads = [same_padding(x.shape[d], self.kernel_size[k], self.stride[k], self.dilation[k])
+                for k, d in enumerate((-2, -1))]
+        if self.pad_by_cropping:
+            symmetric, crops = [], []
+            for (before, after), stride, size in zip(pads, self.stride, x.shape[-2:]):
+                pad = before + stride * -(-(after - before) // stride)
+                symmetric.append(pad)
+                crops.append(slice((pad - before) // stride, (pad - before) // stride + -(-size // stride)))
+            y = F.conv2d(x, self.weight, self.bias, self.stride, tuple(symmetric), self.dilation, self.groups)
+            return y[..., crops[0], crops[1]]
+        (top, bottom), (left, right) = pads
         if top or bottom or left or right:
             x = F.pad(x, (left, right, top, bottom))
         return F.conv2d(x, self.weight, self.bias, self.stride, 0, self.dilation, self.groups)
