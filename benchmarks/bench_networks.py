@@ -15,10 +15,13 @@ has no variants (a traced copy takes the image alone).
 With ``--variants`` the inference copy is also timed without channels_last (``no-cl``) and
 through TorchScript (``jit``: trace, freeze, ``optimize_for_inference``; ``jit-no-cl``), each
 against the current path in the same run. Every figure is the median over ``--rounds`` rounds
-(the variants interleaved in each round) of the per-round medians.
+(the variants interleaved in each round) of the per-round medians. The process runs under the
+``reuse`` heap policy (:mod:`depthbench.core.heap`), as ``depthbench run`` and ``predict-images``
+do; ``--heap glibc`` leaves glibc's defaults (freshly mapped, page-faulted activations).
 
     python benchmarks/bench_networks.py [--height 256 --width 384 --repeats 5 --rounds 3
-                                         --threads N --networks midas_small,tiny --variants]
+                                         --threads N --networks midas_small,tiny --variants
+                                         --heap reuse|glibc]
 """
 
 from __future__ import annotations
@@ -29,6 +32,7 @@ import time
 
 import torch
 
+from depthbench.core.heap import set_heap_policy
 from depthbench.methods.networks import NETWORKS, build_network
 from depthbench.methods.networks.inference import (
     inference_network,
@@ -77,17 +81,20 @@ def main() -> None:
     parser.add_argument("--threads", type=int, default=0, help="torch threads (0 = one per available core)")
     parser.add_argument("--networks", default="", help="comma-separated names (default: all but hf)")
     parser.add_argument("--variants", action="store_true", help="also time the no-cl / jit inference copies")
+    parser.add_argument("--heap", choices=("reuse", "glibc"), default="reuse",
+                        help="the process's heap policy: reuse (as runs and predict-images set it) or glibc's defaults")
     args = parser.parse_args()
     if args.threads:
         torch.set_num_threads(args.threads)
     else:
         set_inference_threads()
+    heap = "reuse" if args.heap == "reuse" and set_heap_policy("reuse") else "glibc defaults"
     torch.manual_seed(0)
     image = torch.rand(1, 3, args.height, args.width, generator=torch.Generator().manual_seed(0))
     gt_depth_m = 0.5 + 10.0 * torch.rand(1, 1, args.height, args.width, generator=torch.Generator().manual_seed(0))
     names = [n for n in args.networks.split(",") if n] or [n for n in NETWORKS.names() if n != "hf"]
     print(f"input 1x3x{args.height}x{args.width}, {torch.get_num_threads()} threads, torch {torch.__version__}, "
-          f"median of {args.rounds} rounds")
+          f"heap {heap}, median of {args.rounds} rounds")
     extra = "".join(f" {v + ' fps':>14} {'diff':>8}" for v in VARIANTS) if args.variants else ""
     print(f"{'network':<14} {'parameters':>12} {'keys':>5} {'fp16 MB':>8} {'before fps':>10} {'after fps':>10} "
           f"{'ratio':>6} {'max rel diff':>12}{extra}")

@@ -11,7 +11,8 @@ input 128 x 192, batch 4, snippets t-1, t, t+1) or the paper's with ``--paper``:
   the passes it cannot avoid then (the student's forward and backward);
 - student inference frames/s at 256 x 384.
 
-Target: the SelfTune step within 1.25x of its unavoidable network passes.
+Target: the SelfTune step within 1.25x of its unavoidable network passes. The process runs under
+the ``reuse`` heap policy, as the training loop does (:mod:`depthbench.core.heap`).
 
 On a GPU, ``--paper --device cuda`` gives the step time of the paper preset (MiDaS v2.1 small
 and large at their official sizes; random weights, which cost the same), ``--amp bf16`` with
@@ -29,6 +30,7 @@ import time
 import torch
 
 from depthbench.core.errors import DepthbenchError
+from depthbench.core.heap import set_heap_policy
 from depthbench.methods.base import build_config
 from depthbench.methods.device import AMP_MODES, amp_dtype, autocast_module, resolve_device
 from depthbench.methods.networks import build_network
@@ -66,6 +68,7 @@ def main() -> None:
     parser.add_argument("--device", default="cpu", help="cpu, cuda, cuda:N or auto")
     parser.add_argument("--amp", default="off", choices=AMP_MODES, help="mixed precision of the networks")
     args = parser.parse_args()
+    set_heap_policy("reuse")  # as the training loop sets it (depthbench.core.heap)
     device = resolve_device(args.device)
     preset = "paper" if args.paper else "cpu"
     cfg = build_config(SelfTune, preset=preset, overrides=["student.checkpoint=", "teacher.checkpoint=",

@@ -225,10 +225,12 @@ def load_run(run_dir: Path):
 def _load_run(run_dir: Path, size: tuple[int, int] | None) -> Model:
     import torch
 
+    from depthbench.core.heap import set_heap_policy
     from depthbench.methods.networks.inference import set_inference_threads
 
     method, method_cls, predictor, cfg = load_run(run_dir)
     set_inference_threads()
+    set_heap_policy("reuse")
     if getattr(method_cls, "uses_sparse", False):
         raise InputError(run_dir, f"method {method!r} needs sparse depth for every image: predict it on a sequence "
                                   "with --data FILE.h5")
@@ -252,11 +254,13 @@ def _load_run(run_dir: Path, size: tuple[int, int] | None) -> Model:
 def _load_network(name: str, checkpoint: str, size: tuple[int, int] | None) -> Model:
     import torch
 
+    from depthbench.core.heap import set_heap_policy
     from depthbench.methods.networks.inference import set_inference_threads
     from depthbench.methods.selfsup import load_network
 
     net = load_network(name, checkpoint).eval()
     set_inference_threads()
+    set_heap_policy("reuse")
 
     @torch.inference_mode()
     def predict(rgb: np.ndarray, K: np.ndarray) -> np.ndarray:

@@ -101,7 +101,11 @@ def plan(args: argparse.Namespace):
 def run(args: argparse.Namespace) -> int:
     import time
 
+    from depthbench.core.heap import set_heap_policy
+
     method_cls, config, run_dir, preset = plan(args)
+    # a run is network passes (training, teacher passes) until its evaluation, which sets "map"
+    set_heap_policy("reuse")
     start = time.perf_counter()
     result = method_cls().execute(config, run_dir, preset=preset, resume=bool(args.resume), force=args.force,
                                   progress=not args.no_progress)

@@ -9,8 +9,6 @@ metric point cloud into the run directory.
 
 from __future__ import annotations
 
-import ctypes
-import sys
 import tempfile
 from collections.abc import Callable
 from pathlib import Path
@@ -18,6 +16,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from depthbench.core.heap import reusing_heap, set_heap_policy
 from depthbench.datasets.format import Sequence
 from depthbench.datasets.loader import SnippetDataset
 from depthbench.metrics import combine_results, evaluate, protocol_for
@@ -25,7 +24,7 @@ from depthbench.metrics.evaluate import Evaluator, default_bin_edges
 
 __all__ = ["Predictor", "predict_sequence", "iter_predictions", "evaluate_and_record", "SAMPLES_PER_RUN",
            "CLOUD_FRAMES", "EVAL_CHUNK", "count_at_bounds", "range_report", "bounds_warning",
-           "BOUNDS_WARNING_FRACTION", "pin_large_allocations", "LARGE_ALLOCATION_BYTES"]
+           "BOUNDS_WARNING_FRACTION"]
 
 #: Predictor signature: (images (B, 3, h, w) float32 in [0, 1], K (B, 3, 3) float32 pixels,
 #: extras dict of batch tensors) -> (B, h, w) float32 depth in metres (> 0 where predicted).
@@ -83,35 +82,6 @@ def bounds_warning(report: dict) -> str | None:
             "not trustworthy")
 #: Frames scored per metrics-engine batch (the chunks the evaluation streams in).
 EVAL_CHUNK = 16
-#: Heap blocks of at least this many bytes get their own memory map from glibc (see
-#: :func:`pin_large_allocations`): the per-batch temporaries of the metrics engine (a few MB
-#: each) are then returned to the system when freed.
-LARGE_ALLOCATION_BYTES = 1 << 20
-_M_MMAP_THRESHOLD = -3  # glibc <malloc.h>
-_large_allocations_pinned = False
-
-
-def pin_large_allocations() -> bool:
-    """Pin glibc's memory-map threshold at :data:`LARGE_ALLOCATION_BYTES` (once per process).
-
-    By default glibc raises the threshold to the size of each large block freed, so the metrics
-    engine's multi-MB per-batch temporaries land in the heaps of whichever torch threads allocate
-    them, where they fragment: the resident peak then creeps up batch after batch (about 0.5 MB
-    per frame at 240x320, measured in benchmarks/bench_eval_memory.py) although nothing is kept.
-    A pinned threshold gives every such block its own map, unmapped on free, and the peak stays
-    flat. Returns whether the threshold is pinned (False off glibc, where nothing changes).
-    """
-    global _large_allocations_pinned
-    if _large_allocations_pinned:
-        return True
-    if not sys.platform.startswith("linux"):
-        return False
-    try:
-        libc = ctypes.CDLL("libc.so.6")
-        _large_allocations_pinned = bool(libc.mallopt(_M_MMAP_THRESHOLD, LARGE_ALLOCATION_BYTES))
-    except (OSError, AttributeError):
-        return False
-    return _large_allocations_pinned
 
 
 def iter_predictions(predict: Predictor, path: Path, *, size: tuple[int, int] | None, frames: np.ndarray,
@@ -139,7 +109,12 @@ def iter_predictions(predict: Predictor, path: Path, *, size: tuple[int, int] | 
             K = torch.stack([it["K"] for it in items]).to(device)
             extras = {k: torch.stack([it[k] for it in items]).to(device) for k in ("sparse_depth_m", "depth_m")
                       if k in items[0]}
-            depth = predict(images, K, extras).float().cpu().numpy()
+            with reusing_heap():  # the network passes reuse their freed activations batch after batch
+                out = predict(images, K, extras).float()
+            # the prediction outlives the passes: copied out of the reused heap, where a block kept
+            # across batches would fragment it
+            depth = out.cpu().numpy().copy()
+            del out
         yield frames[start:start + len(items)], depth
 
 
@@ -185,14 +160,14 @@ def evaluate_and_record(predict: Predictor, test_paths: list[Path], *, dataset: 
     fed from one prediction pass: only the per-frame rows, the figure samples and the point-cloud
     frames are kept, so memory does not grow with the sequence length. ``median-seq`` needs its
     sequence ratio before scoring: its predictions are spilled to a temporary file on disk and
-    read back in a second pass. The process's large allocations are memory-mapped from here on
-    (:func:`pin_large_allocations`), so that freed temporaries do not pile up in the heap.
+    read back in a second pass. The process's heap policy is ``map`` from here on
+    (:mod:`depthbench.core.heap`), so that freed temporaries do not pile up in the heap.
 
     Returns:
         ``{scaling: EvalResult}``; the results are also given to ``writer`` (a RunWriter), with
         samples and point-cloud material under the ``primary`` scaling.
     """
-    pin_large_allocations()
+    set_heap_policy("map")
     per_scaling: dict[str, list] = {s: [] for s in scalings}
     cloud_written = False
     scored = [p for p in test_paths if Sequence(p).has_depth]

@@ -38,6 +38,7 @@ from torch import nn
 from torch.utils.data import DataLoader, Dataset, DistributedSampler, Sampler
 
 from depthbench.core.errors import InputError
+from depthbench.core.heap import set_heap_policy
 from depthbench.core.io import atomic_path
 from depthbench.methods.device import AMP_MODES, Autocast, amp_dtype, autocast_module, check_device, resolve_device
 
@@ -418,6 +419,9 @@ def fit(
     from tqdm import tqdm
 
     ctx = ctx or dist_context(config.device)
+    # the steps allocate the same large activations again and again: freed blocks serve the next
+    # step instead of fresh, page-faulted memory maps (the same values; depthbench.core.heap)
+    set_heap_policy("reuse")
     run_dir = Path(run_dir)
     ckpt_path = run_dir / CHECKPOINT_NAME
     if len(dataset) == 0:
