@@ -92,6 +92,7 @@ def run(args: argparse.Namespace) -> int:
     import numpy as np
 
     from depthbench.cli.predict_images import read_run_summary
+    from depthbench.core.heap import set_heap_policy
     from depthbench.core.io import atomic_path, check_output_folder, make_dirs
     from depthbench.core.predictions import write_manifest
     from depthbench.core.runs import run_id_of
@@ -127,6 +128,7 @@ def run(args: argparse.Namespace) -> int:
                                        f"{', '.join(seq.sparse_sources) or 'none'} (--sparse NAME picks one)")
     device = resolve_device(args.device)
     predict, cfg = method_cls.load_predictor(run_dir, device=str(device))
+    set_heap_policy("reuse")  # network passes, batch after batch (depthbench.core.heap)
     frames = np.arange(0, seq.num_frames, args.stride)
     out = Path(args.out)
     run_id = summary.get("run_id", run_id_of(run_dir))

@@ -94,7 +94,8 @@ def iter_predictions(predict: Predictor, path: Path, *, size: tuple[int, int] | 
     The images, K and extras are given to ``predict`` on ``device`` (where its networks are),
     under ``torch.inference_mode`` with one torch thread per available core: the depth networks
     take their inference path (batch norm folded, channels_last;
-    :mod:`~depthbench.methods.networks.inference`).
+    :mod:`~depthbench.methods.networks.inference`). The passes run in a
+    :func:`~depthbench.core.heap.reusing_heap` block; the yielded depth is a copy made outside it.
     """
     from depthbench.methods.networks.inference import set_inference_threads
 
