@@ -5,11 +5,11 @@ batch-norm layers are folded into the convolutions that feed them (``W' = W * g 
 per output channel, ``b' = (b - m) * g / sqrt(v + eps) + beta``, computed in float64 and cast
 back), without gradients, its weights in ``channels_last`` memory format. The original network is
 left untouched. Its outputs equal the eval-mode network's to float rounding: the copy is
-checked on a probe image when it is built, and folding is abandoned (the copy keeps its batch
-norms) if the largest difference exceeds :data:`FOLD_TOLERANCE` of the output's largest magnitude.
-The copy's TF-'SAME' convolutions (:class:`~depthbench.methods.networks.layers.Conv2dSame`, in
-EfficientNet) pad inside the convolution and crop instead of padding a copy of their input
-(``pad_by_cropping``; the same values), checked on the same probe.
+checked on a probe image when it is built. The copy's TF-'SAME' convolutions
+(:class:`~depthbench.methods.networks.layers.Conv2dSame`, in EfficientNet) also pad inside the
+convolution and crop instead of padding a copy of their input (``pad_by_cropping``; the same
+values). Both rewrites are abandoned (the copy keeps its batch norms and padded copies) if the
+largest difference on the probe exceeds :data:`FOLD_TOLERANCE` of the output's largest magnitude.
 
 Which convolution feeds which batch norm is read from one probe forward with hooks: a batch
 norm is folded when its input is the very tensor a ``Conv2d`` returned, unmodified since (an
