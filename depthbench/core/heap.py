@@ -10,7 +10,8 @@ comes in two kinds that want different settings:
   the same large activations again. A block that comes from a fresh map costs a page fault for
   each 4 KiB page touched (the kernel zeroes each one), and with glibc's defaults many do: the
   activations of a batch beyond 32 MiB always, smaller ones whenever the heap was trimmed in
-  between. Under ``reuse`` the map threshold is 1 GiB: freed blocks serve the next step.
+  between. Under ``reuse`` the map threshold is 1 GiB (32 MiB where glibc refuses more): freed
+  blocks serve the next step.
 * ``"map"`` — the streaming evaluation. Its per-batch temporaries are a few MB each, allocated by
   whichever torch thread runs the operation: in the threads' heaps they fragment, and the resident
   peak creeps up batch after batch (about 0.5 MB per frame at 240 x 320, measured in
@@ -39,6 +40,8 @@ __all__ = ["HEAP_POLICIES", "set_heap_policy", "heap_policy", "reusing_heap", "M
 MAP_THRESHOLD_BYTES = 1 << 20
 #: ``reuse``: the memory-map threshold (blocks below it come from the heap).
 REUSE_THRESHOLD_BYTES = 1 << 30
+#: The largest map threshold that every glibc accepts (``HEAP_MAX_SIZE / 2`` on 64-bit; some refuse more).
+_SAFE_MAX_THRESHOLD_BYTES = 32 << 20
 #: The largest trim threshold ``mallopt`` takes (an ``int``): neither policy trims the heap.
 _NO_TRIM_BYTES = (1 << 31) - 1
 _M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD = -1, -3  # glibc <malloc.h>
@@ -67,7 +70,10 @@ def _apply(policy: str) -> bool:
     if libc is None:
         return False
     threshold, trim = _SETTINGS[policy]
-    return libc.mallopt(_M_MMAP_THRESHOLD, threshold) == 1 and libc.mallopt(_M_TRIM_THRESHOLD, trim) == 1
+    ok = libc.mallopt(_M_MMAP_THRESHOLD, threshold) == 1
+    if not ok and threshold > _SAFE_MAX_THRESHOLD_BYTES:  # a glibc that refuses more than 32 MiB
+        ok = libc.mallopt(_M_MMAP_THRESHOLD, _SAFE_MAX_THRESHOLD_BYTES) == 1
+    return ok and libc.mallopt(_M_TRIM_THRESHOLD, trim) == 1
 
 
 def set_heap_policy(policy: str) -> bool:
