@@ -229,6 +229,16 @@ def _check_maps(pred: Tensor, target: Tensor, mask: Tensor | None) -> Tensor:
     return mask.bool()
 
 
+def _masked_values(x: Tensor, mask: Tensor) -> Tensor:
+    """``x[mask]``: the values of ``x`` where ``mask`` is True, in row-major order.
+
+    Where every pixel is valid it is ``x.reshape(-1)``, a view: the same values in the same order
+    (so the same medians, means and top-k, and the same gradients), without the boolean gather and
+    its scatter in the backward pass.
+    """
+    return x.reshape(-1) if bool(mask.all()) else x[mask]
+
+
 def ssi_normalise(d: Tensor, mask: Tensor) -> Tensor:
     """MiDaS's per-image alignment η(d) = (d - median d) / mean |d - median d| over ``mask``.
 
@@ -240,7 +250,7 @@ def ssi_normalise(d: Tensor, mask: Tensor) -> Tensor:
     """
     out = []
     for b in range(d.shape[0]):
-        v = d[b][mask[b]]
+        v = _masked_values(d[b], mask[b])
         if v.numel() == 0:
             out.append(torch.zeros_like(d[b]))
             continue
@@ -268,7 +278,7 @@ def ssi_trimmed_loss(pred: Tensor, target: Tensor, mask: Tensor | None = None, *
         pred, target = ssi_normalise(pred, mask), ssi_normalise(target, mask)
     losses = []
     for b in range(pred.shape[0]):
-        r = (pred[b] - target[b])[mask[b]].abs()
+        r = _masked_values(pred[b] - target[b], mask[b]).abs()
         m = r.numel()
         if m == 0:
             losses.append(pred.sum() * 0)

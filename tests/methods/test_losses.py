@@ -260,3 +260,50 @@ def test_reused_target_statistics_and_identity_error_give_the_same_bits():
         assert torch.equal(plain.loss, reused.loss) and torch.equal(plain.error, reused.error)
         assert torch.equal(plain.automask, reused.automask)
     assert photometric_reference(images, 1, automask=False).identity is None
+
+
+def _ssi_distillation_by_gather(student, teacher, mask, trim=0.2, w_reg=0.5):
+    """L_d written with the boolean gather for every image (the form before the all-valid view)."""
+    from depthbench.methods.losses import gradient_matching_loss
+
+    def normalise(d):
+        out = []
+        for b in range(d.shape[0]):
+            v = d[b][mask[b]]
+            t = v.median()
+            s = (v - t).abs().mean()
+            out.append((d[b] - t) / s)
+        return torch.stack(out)
+
+    s, t = normalise(student), normalise(teacher)
+    losses = []
+    for b in range(s.shape[0]):
+        r = (s[b] - t[b])[mask[b]].abs()
+        keep = max(1, int(round((1 - trim) * r.numel())))
+        losses.append(torch.topk(r, keep, largest=False, sorted=False).values.sum() / (2 * r.numel()))
+    return torch.stack(losses).mean() + w_reg * gradient_matching_loss(s, t, mask, normalised=True)
+
+
+def test_ssi_distillation_on_all_valid_images_equals_the_gathered_form_bit_for_bit():
+    from depthbench.methods.losses import ssi_distillation_loss
+
+    g = torch.Generator().manual_seed(4)
+    teacher = torch.rand(3, 1, 24, 40, generator=g) + 0.1
+    teacher[0, 0, 3, :7] = teacher[0, 0, 5, :7]  # ties for the median and the top-k
+    mask = teacher > 0
+    mask[2, 0, :4, :9] = False  # image 2 is gathered; images 0 and 1 take the view
+    base = torch.rand(3, 1, 24, 40, generator=g)
+    for layout in ("contiguous", "strided"):
+        s_fast = base.clone().requires_grad_(True)
+        s_ref = base.clone().requires_grad_(True)
+        if layout == "strided":  # a frame of a (B, S, ...) batch, as SelfTune's target frame
+            fast_in = torch.stack([s_fast, s_fast], dim=1)[:, 1]
+            ref_in = torch.stack([s_ref, s_ref], dim=1)[:, 1]
+        else:
+            fast_in, ref_in = s_fast, s_ref
+        got = ssi_distillation_loss(fast_in, teacher, mask, trim=0.2, w_reg=0.5)
+        want = _ssi_distillation_by_gather(ref_in, teacher, mask)
+        got.backward()
+        want.backward()
+        assert torch.equal(got, want) and got > 0
+        assert torch.equal(s_fast.grad, s_ref.grad) and s_fast.grad.abs().sum() > 0
