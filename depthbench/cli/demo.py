@@ -35,7 +35,7 @@ if TYPE_CHECKING:
 
 HELP = "run the end-to-end demo on the embedded synthetic world (synth, prepare, every method, report)"
 EXAMPLES = """\
-  depthbench demo                       # about 17 minutes on two cores (12 once the native data exist)
+  depthbench demo                       # 14-16 minutes on two cores (a fifth less once the native data exist)
   depthbench demo --quick --out demo-quick
   depthbench demo --data-only
 """
