@@ -10,9 +10,9 @@ import pytest
 
 from depthbench.core import heap
 
-# Counts the minor page faults of malloc / memset / free of 16 MiB blocks, ten times, in a fresh
-# process: in each policy, inside `reusing_heap` under `map`, and after it (32 MiB blocks: a block
-# the free heap memory left by the scope can serve comes from there under any policy).
+# Counts the minor page faults of malloc / memset / free of 16 MiB blocks, ten times after a first
+# one, in a fresh process: in each policy, inside `reusing_heap` under `map`, and after it (32 MiB
+# blocks: a block the free heap memory left by the scope can serve comes from there under any policy).
 _PROBE = r"""
 import ctypes, json, resource
 from depthbench.core import heap
@@ -24,12 +24,16 @@ libc.free.argtypes = [ctypes.c_void_p]
 libc.memset.argtypes = [ctypes.c_void_p, ctypes.c_int, ctypes.c_size_t]
 N = 16 << 20
 
+def block(n, k):
+    p = libc.malloc(n)
+    libc.memset(p, k + 1, n)
+    libc.free(p)
+
 def faults(n=N):
+    block(n, 0)  # the first block may have to grow the heap: not counted
     before = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
     for k in range(10):
-        p = libc.malloc(n)
-        libc.memset(p, k + 1, n)
-        libc.free(p)
+        block(n, k + 1)
     return resource.getrusage(resource.RUSAGE_SELF).ru_minflt - before
 
 out = {"initial": heap.heap_policy()}
@@ -62,11 +66,12 @@ def test_reuse_serves_large_blocks_from_the_heap_and_map_maps_them():
     assert out["set_map"] and out["set_reuse"] and out["policy"] == "reuse"
     assert out["inside_policy"] == "map" and out["after_scope_policy"] == "map"
     # map: each of the ten 16 MiB blocks is a fresh map, faulted in page by page (fewer faults
-    # only where the kernel backs it with huge pages); reuse: the first block's pages serve all ten
+    # only where the kernel backs it with huge pages); reuse: the first block's pages serve them all
     assert out["map"] >= 10 * 8
     assert out["after_scope"] >= 10 * 16
     assert out["reuse"] * 5 <= out["map"]
     assert out["reusing_heap"] * 5 <= out["map"]
+    assert out["reuse"] <= 10 and out["reusing_heap"] <= 10
 
 
 def test_the_training_loop_reuses_and_the_evaluation_maps(tmp_path, monkeypatch):
