@@ -35,7 +35,6 @@ import torch
 
 from depthbench.metrics import EIGEN_METRICS, EvalProtocol, depth_metrics
 from depthbench.metrics.depth import (
-    aligned_batch,
     depth_bin_sums,
     lsq_inverse_fit,
     masked_median,
@@ -105,12 +104,10 @@ def extras(gt: np.ndarray, pred: np.ndarray, batch: int, repeat: int) -> dict:
     edges = default_bin_edges(protocol)
     batches = [(torch.from_numpy(pred[s : s + batch]), torch.from_numpy(gt[s : s + batch]))
                for s in range(0, len(gt), batch)]
-    aligned = [aligned_batch(p, g, protocol) for p, g in batches]
     valid = [(g > protocol.min_depth_m) & (g < protocol.max_depth_m) for _, g in batches]
 
-    def bins(fn):
-        return [fn(p, g, protocol, edges) if fn is reference_depth_bin_sums
-                else fn(p, g, protocol, edges, aligned=a) for (p, g), a in zip(batches, aligned, strict=True)]
+    def bins(fn):  # both forms align the prediction themselves (median scaling): the same work
+        return [fn(p, g, protocol, edges) for p, g in batches]
 
     def medians(fn):
         return [fn(p, v) for (p, _), v in zip(batches, valid, strict=True)]
