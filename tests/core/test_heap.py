@@ -104,3 +104,31 @@ def test_the_training_loop_reuses_and_the_evaluation_maps(tmp_path, monkeypatch)
                                          dataset="synthetic", writer=Writer(), size=None, scalings=("none",))
     assert got["none"].frames["abs_rel"].shape == (12,)
     assert calls == ["reuse", "map"]
+
+
+def test_a_glibc_that_refuses_a_1_gib_threshold_gets_32_mib(monkeypatch):
+    calls = []
+
+    class OldGlibc:  # accepts a memory-map threshold of at most 32 MiB, as some glibc versions do
+        def mallopt(self, param, value):
+            calls.append((param, value))
+            return int(param != heap._M_MMAP_THRESHOLD or value <= 32 << 20)
+
+        def malloc_trim(self, pad):
+            calls.append(("trim", pad))
+            return 1
+
+    monkeypatch.setattr(heap, "_libc", lambda: OldGlibc())
+    monkeypatch.setattr(heap, "_current", None)
+    assert heap.set_heap_policy("reuse") and heap.heap_policy() == "reuse"
+    assert calls == [(heap._M_MMAP_THRESHOLD, 1 << 30), (heap._M_MMAP_THRESHOLD, 32 << 20),
+                     (heap._M_TRIM_THRESHOLD, (1 << 31) - 1)]
+    calls.clear()
+    assert heap.set_heap_policy("map") and heap.heap_policy() == "map"
+    assert calls == [(heap._M_MMAP_THRESHOLD, 1 << 20), (heap._M_TRIM_THRESHOLD, (1 << 31) - 1), ("trim", 0)]
+    calls.clear()
+    with heap.reusing_heap():
+        assert heap.heap_policy() == "map"
+    assert calls == [(heap._M_MMAP_THRESHOLD, 1 << 30), (heap._M_MMAP_THRESHOLD, 32 << 20),
+                     (heap._M_TRIM_THRESHOLD, (1 << 31) - 1),
+                     (heap._M_MMAP_THRESHOLD, 1 << 20), (heap._M_TRIM_THRESHOLD, (1 << 31) - 1)]

@@ -199,9 +199,10 @@ def inference_network(net: nn.Module, *, fold: bool = True, channels_last: bool 
             rewritten = copy.deepcopy(fused)
             for name in same:
                 rewritten.get_submodule(name).pad_by_cropping = True
-            if (fold_batchnorm(rewritten, probe) if fold else 0) or same:
-                if max_relative_difference(_as_tensor(rewritten(probe)), reference) <= FOLD_TOLERANCE:
-                    fused = rewritten
+            folded = fold_batchnorm(rewritten, probe) if fold else 0
+            if (folded or same) and max_relative_difference(_as_tensor(rewritten(probe)),
+                                                            reference) <= FOLD_TOLERANCE:
+                fused = rewritten
     if channels_last:
         fused = fused.to(memory_format=torch.channels_last)
     if jit:
