@@ -3,8 +3,9 @@
 For images (photographic texture at 480 x 752 with sensor noise) and float32 depth
 (piecewise-smooth with invalid holes), one frame per chunk, it prints the compression ratio and
 write / read frames/s of each codec h5py offers without plug-ins (none, lzf, gzip levels 1
-and 4, with and without the shuffle filter), then the writer's default end to end. The choice is
-recorded in docs/format.md.
+and 4, with and without the shuffle filter), then the writer's default end to end, its chunks
+deflated by ISA-L (the ``isal`` package, as installed) and by zlib (as without it), each read
+back and checked. The choice is recorded in docs/format.md.
 
     python benchmarks/bench_format.py [--frames 40]
 """
@@ -12,6 +13,7 @@ recorded in docs/format.md.
 from __future__ import annotations
 
 import argparse
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -21,6 +23,7 @@ import h5py
 import numpy as np
 from skimage import data as skdata
 
+from depthbench.datasets import format as format_module
 from depthbench.datasets.format import Sequence, SequenceWriter
 
 CODECS = {
@@ -77,24 +80,38 @@ def main() -> None:
             for name, options in CODECS.items():
                 ratio, fw, fr = codec_row(array, options, tmp / f"{name}.h5")
                 print(f"{name:<15}{ratio:7.2f}{fw:11.1f}{fr:10.1f}")
-        path = tmp / "writer.h5"
-        K = np.array([[400.0, 0, 376], [0, 400.0, 240], [0, 0, 1]])
-        t0 = time.perf_counter()
-        with SequenceWriter(path, dataset="bench", sequence="s", K=K, width=752, height=480, channels=1,
-                            source="bench") as writer:
-            for i in range(args.frames):
-                writer.add_frame(i * 50_000_000, images[i], depth_m=depths[i])
-        t_write = time.perf_counter() - t0
-        seq = Sequence(path)
-        t0 = time.perf_counter()
-        for i in range(args.frames):
-            seq.image(i)
-            seq.depth_m(i)
-        t_read = time.perf_counter() - t0
-        raw = images.nbytes + depths.nbytes
-        print(f"\nSequenceWriter default: ratio {raw / path.stat().st_size:.2f}, "
-              f"write {args.frames / t_write:.1f} f/s, "
-              f"read image+depth {args.frames / t_read:.1f} f/s")
+        print()
+        for deflate in ("isal", "zlib"):  # the writer's chunks deflated by ISA-L, then by zlib (no isal)
+            if deflate == "zlib":
+                sys.modules["isal"] = None
+            format_module._deflate.cache_clear()
+            path = tmp / f"writer-{deflate}.h5"
+            t_write, t_read = writer_round_trip(path, images, depths)
+            raw = images.nbytes + depths.nbytes
+            print(f"SequenceWriter default, chunks deflated by {deflate:4s}: ratio {raw / path.stat().st_size:.2f}, "
+                  f"write {args.frames / t_write:.1f} f/s, read image+depth {args.frames / t_read:.1f} f/s")
+        del sys.modules["isal"]
+        format_module._deflate.cache_clear()
+
+
+def writer_round_trip(path: Path, images: np.ndarray, depths: np.ndarray) -> tuple[float, float]:
+    """Seconds to write the frames with the default SequenceWriter and to read them back (checked)."""
+    K = np.array([[400.0, 0, 376], [0, 400.0, 240], [0, 0, 1]])
+    t0 = time.perf_counter()
+    with SequenceWriter(path, dataset="bench", sequence="s", K=K, width=752, height=480, channels=1,
+                        source="bench") as writer:
+        for i in range(len(images)):
+            writer.add_frame(i * 50_000_000, images[i], depth_m=depths[i])
+    t_write = time.perf_counter() - t0
+    seq = Sequence(path)
+    t0 = time.perf_counter()
+    back = [(seq.image(i), seq.depth_m(i)) for i in range(len(images))]
+    t_read = time.perf_counter() - t0
+    seq.close()
+    for i, (image, depth) in enumerate(back):
+        if not (np.array_equal(image.reshape(images[i].shape), images[i]) and np.array_equal(depth, depths[i])):
+            raise SystemExit(f"bench_format: frame {i} read back differs from the frame written")
+    return t_write, t_read
 
 
 if __name__ == "__main__":

@@ -78,6 +78,25 @@ _COMPRESSIONS = ("gzip", "lzf", "none")
 
 GZIP_LEVEL = 1
 
+#: Level of ISA-L's deflate for the chunks that depthbench encodes itself (:class:`ChunkEncoder`).
+#: It writes the same format as zlib (the stored chunks inflate to the same bytes and any HDF5
+#: reader reads them) about 5x faster than zlib at level 1, and the chunks come out 1-4 % larger
+#: (``benchmarks/bench_format.py``; docs/format.md). Without the ``isal`` package zlib at
+#: :data:`GZIP_LEVEL` encodes them.
+ISAL_LEVEL = 2
+
+
+@functools.cache
+def _deflate():
+    """``compress(data) -> bytes`` of a zlib stream: ISA-L's at :data:`ISAL_LEVEL`, else zlib's."""
+    try:
+        from isal import isal_zlib
+    except ImportError:  # a platform without an isal wheel: the same format, written by zlib
+        import zlib
+
+        return functools.partial(zlib.compress, level=GZIP_LEVEL)
+    return functools.partial(isal_zlib.compress, level=ISAL_LEVEL)
+
 #: Largest stored image side, pixels (a chunk holds one frame; 8192 x 8192 x 3 is 192 MiB). Larger
 #: sizes are refused by the writer, ``validate`` and ``prepare --size``.
 MAX_IMAGE_SIDE_PX = 8192
@@ -284,10 +303,12 @@ class ChunkEncoder:
     """The stored bytes of one frame's chunk, encoded as the writer's datasets declare it.
 
     A frame is one chunk (``chunks=(1, ...)``), so the writer stores its bytes with a direct chunk
-    write; encoding them here (the byte shuffle for multi-byte types, then zlib at
-    :data:`GZIP_LEVEL`, as HDF5's own filters do) lets ``prepare``'s worker processes compress
-    while the writing process only stores. The bytes equal those HDF5's filter pipeline writes
-    (tested). Picklable; only for ``"gzip"`` and ``"none"`` (:func:`chunk_encoder`).
+    write; encoding them here (the byte shuffle for multi-byte types, then deflate, the filters
+    the dataset declares) lets ``prepare``'s worker processes compress while the writing process
+    only stores. The deflate is ISA-L's (:data:`ISAL_LEVEL`; zlib's where ``isal`` is missing):
+    the stored chunks inflate to the very bytes HDF5's own filter pipeline deflates (tested), so
+    every reader reads the same arrays. Picklable; only for ``"gzip"`` and ``"none"``
+    (:func:`chunk_encoder`).
     """
 
     def __init__(self, compression: str):
@@ -301,11 +322,9 @@ class ChunkEncoder:
         a = np.ascontiguousarray(array)
         if self.compression == "none":
             return a.tobytes()
-        import zlib
-
         size = a.dtype.itemsize
         raw = a.tobytes() if size == 1 else np.ascontiguousarray(a.view(np.uint8).reshape(-1, size).T).tobytes()
-        return zlib.compress(raw, GZIP_LEVEL)
+        return _deflate()(raw)
 
 
 def chunk_encoder(compression: str) -> ChunkEncoder | None:

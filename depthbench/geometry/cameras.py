@@ -229,9 +229,11 @@ class PinholeCamera:
         front = z > 0.0
         with np.errstate(divide="ignore", invalid="ignore"):
             xd, yd, in_range = self._distort_points(p)
-        uv = np.stack([self.fx * xd + self.cx, self.fy * yd + self.cy], axis=-1)
+        u, v = self.fx * xd + self.cx, self.fy * yd + self.cy
+        valid = front & in_range & np.isfinite(u) & np.isfinite(v)
+        uv = np.stack([u, v], axis=-1)
         uv[~front] = np.nan
-        return uv, front & in_range & np.isfinite(uv).all(axis=-1)
+        return uv, valid
 
     def _distort_points(self, p: np.ndarray):
         z = np.where(p[..., 2] > 0.0, p[..., 2], np.nan)
@@ -260,7 +262,8 @@ class PinholeCamera:
     def unproject_unit(self, uv) -> np.ndarray:
         """Unit-norm rays through pixels: (N, 2) -> (N, 3) float64; NaN rows where not invertible."""
         rays = self.unproject(uv)
-        return rays / np.linalg.norm(rays, axis=-1, keepdims=True)
+        sq = rays * rays  # the norm summed as np.linalg.norm sums three terms: (x^2 + y^2) + z^2
+        return rays / np.sqrt((sq[..., 0] + sq[..., 1]) + sq[..., 2])[..., None]
 
     def in_image(self, uv) -> np.ndarray:
         """(N, 2) pixels -> (N,) bool: inside the pixel-centre rectangle [0, W-1] x [0, H-1]."""

@@ -53,14 +53,15 @@ class CameraRemap:
         self.dst_camera = dst_camera
         rays = dst_camera.unproject_unit(dst_camera.pixel_centres())
         uv, ok = src_camera.project(np.nan_to_num(rays, nan=0.0))  # NaN rays -> z = 0 -> invalid
-        ok &= np.isfinite(rays).all(axis=-1)
-        uv = np.where(ok[..., None], uv, -1.0)
-        upper = np.array([src_camera.width - 1, src_camera.height - 1], dtype=np.float64)
-        ok &= ((uv >= -_BOUNDS_TOL_PX) & (uv <= upper + _BOUNDS_TOL_PX)).all(axis=-1)
-        uv = np.where(ok[..., None], np.clip(uv, 0.0, upper), -1.0)
+        # (the per-axis tests are combined with & rather than .all(axis=-1): the same booleans,
+        # without numpy's slow reduction over a trailing axis of 2 or 3)
+        ok &= np.isfinite(rays[..., 0]) & np.isfinite(rays[..., 1]) & np.isfinite(rays[..., 2])
+        for axis, size in enumerate((src_camera.width, src_camera.height)):
+            c = uv[..., axis]
+            ok &= (c >= -_BOUNDS_TOL_PX) & (c <= size - 1 + _BOUNDS_TOL_PX)
         self.valid = ok
-        self.map_x = np.ascontiguousarray(uv[..., 0], dtype=np.float32)
-        self.map_y = np.ascontiguousarray(uv[..., 1], dtype=np.float32)
+        self.map_x, self.map_y = (np.where(ok, np.clip(uv[..., axis], 0.0, size - 1), -1.0).astype(np.float32)
+                                  for axis, size in enumerate((src_camera.width, src_camera.height)))
 
     def _check_image(self, image: np.ndarray) -> np.ndarray:
         image = np.asarray(image)

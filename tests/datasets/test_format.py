@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import pickle
+import sys
+import zlib
 
 import h5py
 import numpy as np
@@ -64,10 +66,15 @@ def test_image_bytes_survive_compression(tmp_path):
         seq.close()
 
 
+def _inflated(chunk: bytes, compression: str) -> bytes:
+    return zlib.decompress(chunk) if compression == "gzip" else chunk
+
+
 @pytest.mark.parametrize("compression", ["gzip", "none"])
-def test_encoded_chunks_are_the_bytes_hdf5s_filters_write(tmp_path, compression):
-    """The writer stores each frame as a chunk it encoded itself (or a worker did): the same bytes
-    that HDF5's filter pipeline (shuffle for float32, then deflate) writes for that frame."""
+def test_encoded_chunks_inflate_to_the_bytes_hdf5s_filters_deflate(tmp_path, compression):
+    """The writer stores each frame as a chunk it encoded itself (or a worker did): a zlib stream
+    (ISA-L's) that inflates to the very bytes HDF5's filter pipeline (shuffle for float32, then
+    deflate) compresses for that frame, and that h5py reads back as the frame."""
     rng = np.random.default_rng(2)
     # smooth enough to compress, with noise so that the bytes are not trivial
     image = (np.add.outer(np.arange(20), np.arange(30)) * 4 % 256 + rng.integers(0, 3, (20, 30))).astype(np.uint8)
@@ -78,7 +85,7 @@ def test_encoded_chunks_are_the_bytes_hdf5s_filters_write(tmp_path, compression)
             f.create_dataset(name, data=a[None], chunks=(1, *a.shape), **compression_options(compression, a.dtype))
             filter_mask, stored = f[name].id.read_direct_chunk((0,) * (a.ndim + 1))
             assert filter_mask == 0
-            assert encoder.encode(a) == stored, name
+            assert _inflated(encoder.encode(a), compression) == _inflated(stored, compression), name
     path = tmp_path / "s.h5"
     with SequenceWriter(path, dataset="d", sequence="s", K=K, width=30, height=20, channels=1,
                         compression=compression) as w:
@@ -94,6 +101,37 @@ def test_encoded_chunks_are_the_bytes_hdf5s_filters_write(tmp_path, compression)
         mask, stored = f["frames/image"].id.read_direct_chunk((0, 0, 0, 0))
         assert mask == 0 and stored == encoder.encode(image[..., None])
         assert (len(stored) < image.nbytes) == (compression == "gzip")
+
+
+def test_chunks_are_deflated_by_isal_and_by_zlib_without_it(tmp_path, monkeypatch):
+    """With ``isal`` installed the chunks are ISA-L's deflate at ISAL_LEVEL (its own bytes, not
+    zlib's); without it zlib's at GZIP_LEVEL. Either way h5py reads the same frame."""
+    from isal import isal_zlib
+
+    from depthbench.datasets import format as fmt
+
+    rng = np.random.default_rng(5)
+    image = (np.add.outer(np.arange(64), np.arange(96)) % 256 + rng.integers(0, 9, (64, 96))).astype(np.uint8)
+    depth = rng.uniform(0.1, 10, (64, 96)).astype(np.float32)
+    shuffled = np.ascontiguousarray(depth.view(np.uint8).reshape(-1, 4).T).tobytes()
+    encoder = chunk_encoder("gzip")
+    assert encoder.encode(image) == isal_zlib.compress(image.tobytes(), level=fmt.ISAL_LEVEL)
+    assert encoder.encode(depth) == isal_zlib.compress(shuffled, level=fmt.ISAL_LEVEL)
+    assert encoder.encode(image) != zlib.compress(image.tobytes(), fmt.GZIP_LEVEL)  # not zlib's stream
+    monkeypatch.setitem(sys.modules, "isal", None)  # as if isal were not installed
+    fmt._deflate.cache_clear()
+    try:
+        assert encoder.encode(image) == zlib.compress(image.tobytes(), fmt.GZIP_LEVEL)
+        assert encoder.encode(depth) == zlib.compress(shuffled, fmt.GZIP_LEVEL)
+        with SequenceWriter(tmp_path / "z.h5", dataset="d", sequence="s", K=K, width=96, height=64,
+                            channels=1) as w:
+            w.add_frame(1, image, depth_m=depth)
+    finally:
+        fmt._deflate.cache_clear()
+    seq = Sequence(tmp_path / "z.h5")
+    np.testing.assert_array_equal(seq.read_images([0])[0, ..., 0], image)
+    np.testing.assert_array_equal(seq.read_depth([0])[0], depth)
+    seq.close()
 
 
 def test_lzf_has_no_encoder_and_is_written_through_the_filters():

@@ -223,3 +223,23 @@ def test_parse_source_arg():
     assert parse_source_arg("vins_result_no_loop.csv:vins", "imported") == \
         (Path("vins_result_no_loop.csv"), None, "vins")
     assert parse_source_arg("C:/x/traj.txt", "imported") == (Path("C:/x/traj.txt"), None, "imported")
+
+
+@pytest.mark.parametrize("text", ["0", "7", "0001403636579763555584"[:18], "1403636579763555584", "999999999999999999",
+                                  "9223372036854775807", " 1403636579763555584 ", "+12", "-12", "1e3", "12.0", "١٢٣"])
+def test_plain_integer_nanoseconds_parse_as_the_exact_decimal_path_does(text):
+    """Plain digit strings of up to 18 digits take int() (fast); everything else the Decimal path.
+    Both give the same integer for every string either accepts."""
+    from decimal import Decimal
+
+    from depthbench.datasets.posefiles import parse_time_ns
+
+    assert parse_time_ns(text, "ns", "f.csv", 1) == int(Decimal(text.strip()).to_integral_value())
+
+
+@pytest.mark.parametrize("text", ["9223372036854775808", "12345678901234567890", "", "12a"])
+def test_timestamps_out_of_range_or_not_numbers_are_refused_by_the_exact_path(text):
+    from depthbench.datasets.posefiles import parse_time_ns
+
+    with pytest.raises(InputError, match=r"^f\.csv:3: timestamp .*(out of range|not a number)"):
+        parse_time_ns(text, "ns", "f.csv", 3)

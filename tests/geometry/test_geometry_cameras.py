@@ -324,3 +324,23 @@ def test_bad_shapes_raise_shape_error_naming_the_argument():
         T265.unproject(np.zeros((5, 3)))
     with pytest.raises(ShapeError, match=r"^K: expected shape"):
         scale_intrinsics(np.eye(4), 1.0, 1.0)
+
+
+def test_unit_rays_and_projection_validity_are_the_reduction_forms_bit_for_bit():
+    """``unproject_unit`` divides by the norm summed as ``np.linalg.norm`` sums it, and ``project``'s
+    validity is ``isfinite(uv).all(axis=-1)``: the same bits and booleans as those reductions."""
+    rng = np.random.default_rng(7)
+    uv = rng.uniform(-200.0, 1000.0, (300, 400, 2))
+    for camera in (EUROC_CAM0, PinholeCamera(640, 480, 500.0, 510.0, 320.0, 240.0)):
+        rays = camera.unproject(uv)
+        want = rays / np.linalg.norm(rays, axis=-1, keepdims=True)
+        np.testing.assert_array_equal(camera.unproject_unit(uv).view(np.uint64), want.view(np.uint64))
+        points = rng.normal(size=(50_000, 3))
+        points[::5, 2] *= -1.0
+        points[::13] = np.inf
+        with np.errstate(all="ignore"):
+            got, valid = camera.project(points)
+            in_range = camera._distort_points(points)[2]
+        want_valid = (points[:, 2] > 0.0) & in_range & np.isfinite(got).all(axis=-1)
+        assert 0 < valid.sum() < len(points)
+        assert np.array_equal(valid, want_valid)

@@ -167,3 +167,24 @@ def test_square_pixel_target_crops_instead_of_stretching():
     assert square.fx == square.fy == max(stretched.fx, stretched.fy)
     # still no black border: every destination pixel sees the source
     assert UndistortMap(cam, square).valid.all()
+
+
+@pytest.mark.parametrize("src_name", ["euroc", "t265"])
+def test_maps_are_the_whole_array_formula_bit_for_bit(src_name):
+    """The maps combine the per-axis tests with & (not ``.all(axis=-1)``): the same maps, bit for
+    bit, as the formula written with whole-array reductions, undistorting and distorting."""
+    camera = {"euroc": EUROC_HALF, "t265": T265_QUARTER}[src_name]
+    pinhole = pinhole_target(camera, 192, 128, alpha=0.0, square_pixels=True)
+    for src, dst in ((camera, pinhole), (pinhole, camera)):
+        with np.errstate(all="ignore"):
+            rays = dst.unproject_unit(dst.pixel_centres())
+            uv, ok = src.project(np.nan_to_num(rays, nan=0.0))
+        ok &= np.isfinite(rays).all(axis=-1)
+        uv = np.where(ok[..., None], uv, -1.0)
+        upper = np.array([src.width - 1, src.height - 1], dtype=np.float64)
+        ok &= ((uv >= -1e-6) & (uv <= upper + 1e-6)).all(axis=-1)
+        uv = np.where(ok[..., None], np.clip(uv, 0.0, upper), -1.0).astype(np.float32)
+        remap = CameraRemap(src, dst)
+        assert 0 < ok.sum() and np.array_equal(remap.valid, ok)
+        np.testing.assert_array_equal(remap.map_x.view(np.uint32), uv[..., 0].view(np.uint32))
+        np.testing.assert_array_equal(remap.map_y.view(np.uint32), uv[..., 1].view(np.uint32))
