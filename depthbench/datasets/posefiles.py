@@ -87,9 +87,6 @@ class Trajectory:
 
 def parse_time_ns(text: str, unit: str, path, line: int) -> int:
     """Parse a timestamp string in ``unit`` ("s" or "ns") to integer nanoseconds, exactly."""
-    digits = text.strip()
-    if unit == "ns" and digits.isascii() and digits.isdigit() and len(digits) <= 18:
-        return int(digits)  # plain integer nanoseconds below 10^18 (the common case): int() is exact
     try:
         value = Decimal(text.strip())
     except InvalidOperation:

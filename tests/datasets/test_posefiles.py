@@ -227,9 +227,8 @@ def test_parse_source_arg():
 
 @pytest.mark.parametrize("text", ["0", "7", "0001403636579763555584"[:18], "1403636579763555584", "999999999999999999",
                                   "9223372036854775807", " 1403636579763555584 ", "+12", "-12", "1e3", "12.0", "١٢٣"])
-def test_plain_integer_nanoseconds_parse_as_the_exact_decimal_path_does(text):
-    """Plain digit strings of up to 18 digits take int() (fast); everything else the Decimal path.
-    Both give the same integer for every string either accepts."""
+def test_nanosecond_timestamps_parse_exactly(text):
+    """Every accepted nanosecond string gives its exact integer (no float rounding), up to int64."""
     from decimal import Decimal
 
     from depthbench.datasets.posefiles import parse_time_ns
@@ -238,7 +237,7 @@ def test_plain_integer_nanoseconds_parse_as_the_exact_decimal_path_does(text):
 
 
 @pytest.mark.parametrize("text", ["9223372036854775808", "12345678901234567890", "", "12a"])
-def test_timestamps_out_of_range_or_not_numbers_are_refused_by_the_exact_path(text):
+def test_timestamps_out_of_range_or_not_numbers_are_refused_with_file_and_line(text):
     from depthbench.datasets.posefiles import parse_time_ns
 
     with pytest.raises(InputError, match=r"^f\.csv:3: timestamp .*(out of range|not a number)"):
