@@ -36,6 +36,7 @@ import h5py
 import numpy as np
 
 from depthbench.cli.main import main as cli
+from depthbench.datasets.format import ISAL_LEVEL
 
 
 def floor_loop(mav0: Path, out: Path) -> float:
@@ -61,14 +62,14 @@ def repeated_sequence(mav0: Path, out: Path, frames: int) -> Path:
     """``out/<sequence>/mav0``: the sequence of ``mav0`` made ``frames`` long (see the docstring);
     its cam0 frames, and the GT and IMU rows of their time span, repeated at later times."""
     rows = [line.split(",") for line in (mav0 / "cam0" / "data.csv").read_text().splitlines()[1:]]
-    t_cam = np.array([int(r[0]) for r in rows], dtype=np.int64)
-    t0, period = int(t_cam[0]), int(t_cam[-1] - t_cam[0]) + int(t_cam[1] - t_cam[0])
+    t_cam = [int(r[0]) for r in rows]
+    t0, period = t_cam[0], t_cam[-1] - t_cam[0] + t_cam[1] - t_cam[0]
     dst = out / mav0.parent.name / "mav0"
     shutil.copytree(mav0, dst, ignore=shutil.ignore_patterns("*.png", "data.csv"))
     (dst / "cam0" / "data").mkdir(exist_ok=True)
     names = ["#timestamp [ns],filename"]
     for k in range(frames):
-        t = int(t_cam[k % len(rows)]) + (k // len(rows)) * period
+        t = t_cam[k % len(rows)] + (k // len(rows)) * period
         os.link(mav0 / "cam0" / "data" / rows[k % len(rows)][1].strip(), dst / "cam0" / "data" / f"{t}.png")
         names.append(f"{t},{t}.png")
     (dst / "cam0" / "data.csv").write_text("\n".join(names) + "\n")
@@ -169,7 +170,8 @@ def main() -> None:
                                   prepare_fps(root, out, w, frames)) for w in (1, 2)))
         command = command_fps(src, tmp / "out3", n)
         points, per_frame, per_frame_loop = projection_cost(tmp)
-    print(f"752x480 -> 256x384 (grey, gzip 1), best of {args.repeat}")
+    print(f"752x480 -> 256x384 (grey; the floor deflates with h5py's gzip 1, prepare with ISA-L's level "
+          f"{ISAL_LEVEL}), best of {args.repeat}")
     for label, (floor, one, two) in runs.items():
         print(f"{label} frames:")
         print(f"  floor loop (imread + remap + resize + h5py write)  {floor:7.1f} frames/s")

@@ -56,12 +56,12 @@ class CameraRemap:
         # (the per-axis tests are combined with & rather than .all(axis=-1): the same booleans,
         # without numpy's slow reduction over a trailing axis of 2 or 3)
         ok &= np.isfinite(rays[..., 0]) & np.isfinite(rays[..., 1]) & np.isfinite(rays[..., 2])
-        for axis, size in enumerate((src_camera.width, src_camera.height)):
-            c = uv[..., axis]
-            ok &= (c >= -_BOUNDS_TOL_PX) & (c <= size - 1 + _BOUNDS_TOL_PX)
+        sizes = (src_camera.width, src_camera.height)
+        for axis, size in enumerate(sizes):
+            ok &= (uv[..., axis] >= -_BOUNDS_TOL_PX) & (uv[..., axis] <= size - 1 + _BOUNDS_TOL_PX)
         self.valid = ok
         self.map_x, self.map_y = (np.where(ok, np.clip(uv[..., axis], 0.0, size - 1), -1.0).astype(np.float32)
-                                  for axis, size in enumerate((src_camera.width, src_camera.height)))
+                                  for axis, size in enumerate(sizes))
 
     def _check_image(self, image: np.ndarray) -> np.ndarray:
         image = np.asarray(image)

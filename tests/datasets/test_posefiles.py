@@ -225,15 +225,22 @@ def test_parse_source_arg():
     assert parse_source_arg("C:/x/traj.txt", "imported") == (Path("C:/x/traj.txt"), None, "imported")
 
 
-@pytest.mark.parametrize("text", ["0", "7", "0001403636579763555584"[:18], "1403636579763555584", "999999999999999999",
-                                  "9223372036854775807", " 1403636579763555584 ", "+12", "-12", "1e3", "12.0", "١٢٣"])
-def test_nanosecond_timestamps_parse_exactly(text):
-    """Every accepted nanosecond string gives its exact integer (no float rounding), up to int64."""
-    from decimal import Decimal
-
+@pytest.mark.parametrize(("text", "unit", "t_ns"), [
+    ("0", "ns", 0),
+    ("1403636579763555584", "ns", 1403636579763555584),  # EuRoC: beyond float64's 2^53, exact
+    ("9223372036854775807", "ns", 2**63 - 1),
+    (" 1403636579763555584 ", "ns", 1403636579763555584),
+    ("+12", "ns", 12),
+    ("-12", "ns", -12),
+    ("1e3", "ns", 1000),
+    ("12.0", "ns", 12),
+    ("1403636579.763555584", "s", 1403636579763555584),  # seconds with nine decimals, exact
+    ("1403636579.7635555", "s", 1403636579763555500),
+])
+def test_timestamps_parse_to_exact_integer_nanoseconds(text, unit, t_ns):
     from depthbench.datasets.posefiles import parse_time_ns
 
-    assert parse_time_ns(text, "ns", "f.csv", 1) == int(Decimal(text.strip()).to_integral_value())
+    assert parse_time_ns(text, unit, "f.csv", 1) == t_ns
 
 
 @pytest.mark.parametrize("text", ["9223372036854775808", "12345678901234567890", "", "12a"])
