@@ -80,8 +80,8 @@ GZIP_LEVEL = 1
 
 #: Level of ISA-L's deflate for the chunks that depthbench encodes itself (:class:`ChunkEncoder`).
 #: It writes the same format as zlib (the stored chunks inflate to the same bytes and any HDF5
-#: reader reads them) about 5x faster than zlib at level 1; images come out 4-7 % larger, float32
-#: depth 1 % (``benchmarks/bench_format.py``; docs/format.md). Without the ``isal`` package zlib at
+#: reader reads them) about 5x faster than zlib at level 1; images come out 4-10 % larger, float32
+#: depth 1-7 % (``benchmarks/bench_format.py``; docs/format.md). Without the ``isal`` package zlib at
 #: :data:`GZIP_LEVEL` encodes them.
 ISAL_LEVEL = 2
 
