@@ -17,6 +17,7 @@ import os
 import shutil
 import sys
 import tempfile
+import threading
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -179,10 +180,17 @@ def read_text_file(path: str | os.PathLike, *, what: str = "file") -> str:
 
 
 class NativeOutput:
-    """What a block run under :func:`capture_native_stderr` printed (filled in when it ends)."""
+    """What a block run under :func:`capture_native_stderr` printed (filled in when it ends).
+
+    Attributes:
+        text: what descriptor 2 received while the block ran (at most 8 KiB).
+        shared: another thread's capture ran at the same time, so ``text`` may hold what that
+            thread's native code printed too (see :func:`capture_native_stderr`).
+    """
 
     def __init__(self):
         self.text = ""
+        self.shared = False
 
     @property
     def first_line(self) -> str:
@@ -199,46 +207,126 @@ class NativeOutput:
         return ""
 
 
-_CAPTURE_FILES: dict[int, object] = {}
+#: Bytes of a capture's output kept in :attr:`NativeOutput.text`.
+_CAPTURE_BYTES = 8192
 
 
-def _capture_file():
-    pid = os.getpid()
-    f = _CAPTURE_FILES.get(pid)
-    if f is None:
-        f = tempfile.TemporaryFile()
-        _CAPTURE_FILES.clear()  # a forked worker does not share its parent's file
-        _CAPTURE_FILES[pid] = f
-    f.seek(0)
-    f.truncate()
-    return f
+class _SharedRedirect:
+    """Descriptor 2 of this process, redirected into one capture file while any capture runs.
+
+    Threads share the process's descriptors, so the captures running at one time share one
+    redirection: the first to start redirects descriptor 2, the last to end restores it, and each
+    reads what the file received while it ran. A capture started with ``alone`` waits until no
+    other capture runs and keeps new ones waiting until it ends (a nested capture, inside one
+    the same thread already runs, never waits).
+    """
+
+    def __init__(self):
+        self.pid = os.getpid()
+        self.cond = threading.Condition()
+        self.local = threading.local()  # .depth: captures this thread runs
+        self.active = 0  # captures running
+        self.started = 0  # captures started so far (to tell whether another one overlapped)
+        self.alone = False  # a capture that runs alone is running
+        self.waiting_alone = 0
+        self.saved: int | None = None  # the descriptor 2 to restore while redirected
+        self.file = None
+
+    def _capture_file(self):
+        if self.file is None:
+            self.file = tempfile.TemporaryFile()
+        self.file.seek(0)
+        self.file.truncate()
+        return self.file
+
+    def enter(self, alone: bool) -> tuple:
+        depth = getattr(self.local, "depth", 0)
+        alone = alone and depth == 0
+        with self.cond:
+            if alone:
+                self.waiting_alone += 1
+                while self.active or self.alone:
+                    self.cond.wait()
+                self.waiting_alone -= 1
+                self.alone = True
+            elif depth == 0:
+                while self.alone or self.waiting_alone:
+                    self.cond.wait()
+            if self.active == 0:
+                try:
+                    sys.stderr.flush()
+                except (AttributeError, ValueError):
+                    pass
+                try:
+                    self.saved = os.dup(2)
+                except OSError:  # no descriptor 2 at all: nothing to capture
+                    self.saved = None
+                if self.saved is not None:
+                    os.dup2(self._capture_file().fileno(), 2)
+            self.active += 1
+            self.started += 1
+            self.local.depth = depth + 1
+            offset = os.lseek(self.file.fileno(), 0, os.SEEK_CUR) if self.saved is not None else 0
+            return alone, self.started, self.active > 1, offset
+
+    def leave(self, token: tuple, out: NativeOutput) -> None:
+        alone, mine, overlapped, offset = token
+        with self.cond:
+            if self.saved is not None:
+                out.text = self._read(offset).decode("utf-8", errors="replace")
+            out.shared = overlapped or self.started != mine
+            self.active -= 1
+            self.local.depth -= 1
+            if alone:
+                self.alone = False
+            if self.active == 0 and self.saved is not None:
+                os.dup2(self.saved, 2)
+                os.close(self.saved)
+                self.saved = None
+            self.cond.notify_all()
+
+    def _read(self, offset: int) -> bytes:
+        fd = self.file.fileno()
+        end = os.lseek(fd, 0, os.SEEK_CUR)
+        size = min(_CAPTURE_BYTES, end - offset)
+        if hasattr(os, "pread"):  # leaves the offset where the other captures' output goes
+            return os.pread(fd, size, offset)
+        os.lseek(fd, offset, os.SEEK_SET)
+        try:
+            return os.read(fd, size)
+        finally:
+            os.lseek(fd, end, os.SEEK_SET)
+
+
+_REDIRECT = _SharedRedirect()
+
+
+def _redirect() -> _SharedRedirect:
+    """This process's redirection (a forked child starts its own: it shares nothing of its parent's)."""
+    global _REDIRECT
+    if _REDIRECT.pid != os.getpid():
+        _REDIRECT = _SharedRedirect()
+    return _REDIRECT
 
 
 @contextlib.contextmanager
-def capture_native_stderr() -> Iterator[NativeOutput]:
+def capture_native_stderr(*, alone: bool = False) -> Iterator[NativeOutput]:
     """Redirect file descriptor 2 while the block runs; yields a :class:`NativeOutput`.
 
     Native decoders print warnings straight to descriptor 2 (``libpng warning: iCCP: ...``,
     ``[ WARN:0] global loadsave.cpp ...``, ffmpeg's ``moov atom not found``); inside this block
     they are captured instead, and a reader may put the first line into its one-line error.
     Python code inside the block must not print to stderr.
+
+    Several threads may capture at once (``prepare --workers N`` decodes in threads): they share
+    one redirection, and a block's text may then hold another thread's output too
+    (:attr:`NativeOutput.shared`). A block with ``alone`` runs while no other capture does, so
+    its text is its own (a failed decode run again to name its own complaint).
     """
     out = NativeOutput()
+    redirect = _redirect()
+    token = redirect.enter(alone)
     try:
-        sys.stderr.flush()
-    except (AttributeError, ValueError):
-        pass
-    try:
-        saved = os.dup(2)
-    except OSError:  # no descriptor 2 at all: nothing to capture
-        yield out
-        return
-    f = _capture_file()
-    try:
-        os.dup2(f.fileno(), 2)
         yield out
     finally:
-        os.dup2(saved, 2)
-        os.close(saved)
-        f.seek(0)
-        out.text = f.read(8192).decode("utf-8", errors="replace")
+        redirect.leave(token, out)

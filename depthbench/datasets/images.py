@@ -38,18 +38,28 @@ def decode_image(data: bytes, flags: int, where: str | os.PathLike, *, what: str
     if len(data) == 0:
         raise InputError(where, f"{prefix}empty file, expected an encoded {what}")
     buf = np.frombuffer(data, dtype=np.uint8)
-    with capture_native_stderr() as native:
+    image, native, reason = _decode(buf, flags, alone=False)
+    if image is None and native.shared:
+        # another thread's decoder printed beside this one's: decode again alone, so that the
+        # message quotes this file's complaint
+        image, native, reason = _decode(buf, flags, alone=True)
+    if image is None:
+        said = native.first_line or reason
+        detail = f"; the decoder said: {said}" if said else ""
+        raise InputError(where, f"{prefix}cannot decode the {what} (truncated, damaged or not an image{detail})")
+    return image
+
+
+def _decode(buf: np.ndarray, flags: int, *, alone: bool):
+    """(image or None, what the decoder printed, OpenCV's exception text or "")."""
+    with capture_native_stderr(alone=alone) as native:
         try:
             image = cv2.imdecode(buf, flags)
         except cv2.error as exc:
             image, reason = None, str(exc).strip().splitlines()[-1] if str(exc).strip() else "cv2.error"
         else:
             reason = ""
-    if image is None:
-        said = native.first_line or reason
-        detail = f"; the decoder said: {said}" if said else ""
-        raise InputError(where, f"{prefix}cannot decode the {what} (truncated, damaged or not an image{detail})")
-    return image
+    return image, native, reason
 
 
 def read_image(path: str | os.PathLike, flags: int, *, what: str = "image", frame: int | None = None) -> np.ndarray:

@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import json
+import os
 import struct
+import threading
 import zlib
 
 import cv2
@@ -150,3 +152,74 @@ def test_predict_refuses_a_run_summary_it_cannot_read(tmp_path, small_sequence, 
     (partial / "summary.json").write_text('{"method": "selftune"}')
     assert main(["predict", "--run", str(partial), "--data", str(small_sequence), "--out", str(tmp_path / "p")]) == 2
     assert _one_error(capsys, "predict") == f"{partial}/summary.json: not a finished run (no summary.json)"
+
+
+def _capture_in_thread(line: bytes, entered: threading.Event, leave: threading.Event, out: dict) -> threading.Thread:
+    """A thread that captures descriptor 2, prints ``line`` on it, and stays inside until ``leave``."""
+
+    def run():
+        with capture_native_stderr() as native:
+            os.write(2, line)
+            entered.set()
+            leave.wait(10)
+        out["native"] = native
+
+    thread = threading.Thread(target=run)
+    thread.start()
+    return thread
+
+
+def test_captures_in_threads_share_one_redirection_and_restore_descriptor_2(capfd):
+    # two threads decoding at once (prepare --workers 2 in threads): both captures see their own
+    # line, know they overlapped, and descriptor 2 is the terminal's again once both have ended
+    entered, leave, out = threading.Event(), threading.Event(), {}
+    thread = _capture_in_thread(b"first thread\n", entered, leave, out)
+    assert entered.wait(10)
+    with capture_native_stderr() as mine:
+        os.write(2, b"second thread\n")
+    leave.set()
+    thread.join(10)
+    assert "second thread" in mine.text and mine.shared
+    assert out["native"].text.splitlines()[0] == "first thread" and out["native"].shared
+    os.write(2, b"after both\n")
+    assert capfd.readouterr().err == "after both\n"
+    with capture_native_stderr() as alone:  # nothing else running: its own text, not shared
+        os.write(2, b"on its own\n")
+    assert alone.text == "on its own\n" and not alone.shared
+    assert capfd.readouterr().err == ""
+
+
+def test_failed_decode_beside_another_thread_quotes_its_own_decoder(tmp_path, capfd, monkeypatch):
+    # another thread's capture prints a line while this decode runs: the failed decode runs again
+    # alone (once that capture has ended), so the message quotes libpng, not the other thread
+    from depthbench.datasets import images
+
+    png = cv2.imencode(".png", np.random.default_rng(0).integers(0, 60000, (480, 640), dtype=np.uint16))[1].tobytes()
+    entered, go, printed, leave = (threading.Event() for _ in range(4))
+
+    def other_thread():
+        with capture_native_stderr():
+            entered.set()
+            go.wait(10)
+            os.write(2, b"another frame's warning\n")
+            printed.set()
+            leave.wait(10)
+
+    real = cv2.imdecode
+
+    def imdecode_beside_the_other(buf, flags):  # the other thread prints in the middle of this decode
+        go.set()
+        printed.wait(10)
+        return real(buf, flags)
+
+    monkeypatch.setattr(images.cv2, "imdecode", imdecode_beside_the_other)
+    thread = threading.Thread(target=other_thread)
+    thread.start()
+    assert entered.wait(10)
+    threading.Timer(0.2, leave.set).start()
+    with pytest.raises(InputError) as info:
+        decode_image(png[: len(png) // 2], cv2.IMREAD_UNCHANGED, "cut.png", frame=5)
+    thread.join(10)
+    assert str(info.value).startswith("cut.png: frame 5: cannot decode the image (truncated, damaged or not an "
+                                      "image; the decoder said: libpng error: ")
+    assert capfd.readouterr().err == ""
