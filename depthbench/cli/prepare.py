@@ -45,7 +45,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--intrinsics", metavar="FILE",
                         help="camera calibration for folder / tum-rgbd (depthbench YAML, OpenCV or Kalibr file)")
     parser.add_argument("--stride", type=int, default=1, help="keep every N-th frame")
-    parser.add_argument("--workers", type=int, default=1, help="processes decoding frames (default 1)")
+    parser.add_argument("--workers", type=int, default=1,
+                        help="workers decoding frames (default 1): threads for EuRoC folders and "
+                             "OpenLORIS packages, processes for the other sources")
     parser.add_argument("--scale", type=float, help="metric scale for up-to-scale reconstructions (colmap)")
     parser.add_argument("--preset", help="synthetic only: tiny | demo | full")
     parser.add_argument("--seed", type=int, help="synthetic only: world seed offset")

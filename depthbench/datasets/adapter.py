@@ -23,10 +23,14 @@ native sequence before any frame is decoded (IMU finite and increasing).
 from __future__ import annotations
 
 import multiprocessing as mp
-from collections import Counter
-from collections.abc import Callable, Iterator
-from contextlib import contextmanager
+import os
+import sys
+from collections import Counter, deque
+from collections.abc import Callable, Iterable, Iterator
+from concurrent.futures import ThreadPoolExecutor
+from contextlib import contextmanager, nullcontext, redirect_stderr
 from dataclasses import dataclass, field, replace
+from itertools import islice
 from pathlib import Path
 from typing import Any
 
@@ -205,7 +209,9 @@ class PrepareOptions:
         poses: ``FILE[:NAME]`` trajectory imports (TUM / EuRoC / VINS-Mono / ADVIO CSV), each
             stored as ``/poses/NAME`` (default name ``imported``), metric; ``{sequence}`` in FILE
             is replaced by each sequence's name (one file per sequence).
-        workers: processes decoding and undistorting frames (1 = in this process).
+        workers: workers decoding and undistorting frames (1 = in this process): threads of this
+            process where the adapter's frame work allows (``NativeSequence.frames_in_threads``),
+            else processes.
         sequences: names to convert (None: every sequence found).
         scale: metric scale factor for up-to-scale sources (COLMAP models, also as sparse sources).
         compression: chunk compression of the written file.
@@ -303,6 +309,12 @@ class NativeSequence:
         raw_params: the original calibration, stored as JSON.
         raw_model: the original camera model name.
         source: how the sequence was read (stored in the file's ``source`` attribute).
+        frames_in_threads: ``load_frame``, ``depth_renderer`` and ``sparse`` may run in several
+            threads at once (they keep no state between calls and read their files by path) and
+            spend their time in code that releases the GIL (OpenCV, numpy on whole arrays): with
+            ``--workers N`` the frames are then worked in N threads of the writing process
+            instead of N worker processes, which saves the processes' start and every frame's
+            copy between processes. False (the default): worker processes.
     """
 
     name: str
@@ -325,6 +337,7 @@ class NativeSequence:
     raw_params: dict = field(default_factory=dict)
     raw_model: str = "pinhole"
     source: str = ""
+    frames_in_threads: bool = False
 
 
 class Adapter:
@@ -418,9 +431,10 @@ class ConversionReport:
 class _FrameWork:
     """Everything one frame's conversion needs beyond its index and reference.
 
-    With ``--workers N`` each worker process holds one (given once, at its start) and does the
-    whole per-frame work: decoding, undistortion, the GT-depth render, the sparse points and the
-    compression of the stored chunks; the writing process only stores what they return.
+    With ``--workers N`` each worker (a process holding its own copy, given once at its start, or
+    a thread sharing the writing process's) does the whole per-frame work: decoding,
+    undistortion, the GT-depth render, the sparse points and the compression of the stored
+    chunks; the writing process only stores what they return.
     """
 
     load_frame: Callable
@@ -444,22 +458,35 @@ def _worker_init(work: _FrameWork, one_blas_thread: bool = False) -> None:
         threadpool_limits(1, user_api="blas")
 
 
-@contextmanager
-def _processed_frames(items: list, work: _FrameWork, workers: int, encoder) -> Iterator[Iterator[tuple]]:
-    """The frames of ``items`` (``(i, ref)``) through :func:`_process`, in order: in this process,
-    or in ``workers`` processes that also compress the chunks with ``encoder``.
+#: Frames a thread worker may run ahead of the writer, per thread: enough to keep every thread
+#: busy while the writer stores, few enough that a slow writer holds a handful of frames only.
+THREAD_WINDOW_PER_WORKER = 4
 
-    The workers' numpy BLAS runs at one thread for the whole conversion: OpenBLAS threads spin
-    while they wait, and two workers with two BLAS threads each (the GT-depth render's point
-    transform) took longer than one worker. The limit is set once here, before the workers
-    start, and lifted after they end: forked workers inherit it (spawned ones set it again when
-    they start). Setting it in each forked worker, or lifting it in this process while they
-    worked, cost 0.05 to 0.1 s of a 0.6 s conversion.
+
+@contextmanager
+def _processed_frames(items: list, work: _FrameWork, workers: int, encoder, *,
+                      threads: bool = False) -> Iterator[Iterator[tuple]]:
+    """The frames of ``items`` (``(i, ref)``) through :func:`_process`, in order: in this process,
+    or in ``workers`` threads of it (``threads``) or worker processes, which also compress the
+    chunks with ``encoder``.
+
+    numpy's BLAS runs at one thread while several workers work: OpenBLAS threads spin while they
+    wait, and two workers with two BLAS threads each (the GT-depth render's point transform) took
+    longer than one worker. The limit is set once here, before the workers start, and lifted
+    after they end: forked workers inherit it (spawned ones set it again when they start).
+    Setting it in each forked worker, or lifting it in this process while they worked, cost 0.05
+    to 0.1 s of a 0.6 s conversion.
     """
-    if workers <= 1:
-        _worker_init(work)
+    if workers <= 1 or threads:
+        _worker_init(work if workers <= 1 else replace(work, encoder=encoder))
         try:
-            yield map(_process, items)
+            if workers <= 1:
+                yield map(_process, items)
+            else:
+                from threadpoolctl import threadpool_limits
+
+                with threadpool_limits(1, user_api="blas"):
+                    yield _threaded_map(_process, items, workers)
         finally:
             # this process's frame work (its loaders, a room scan's renderer) ends with the conversion
             _WORKER.pop("work", None)
@@ -474,6 +501,29 @@ def _processed_frames(items: list, work: _FrameWork, workers: int, encoder) -> I
             yield pool.imap(_process, items, chunksize=4)
         finally:
             pool.terminate()
+
+
+def _threaded_map(fn: Callable, items: Iterable, workers: int) -> Iterator:
+    """``map(fn, items)`` worked by ``workers`` threads: the results in the order of ``items``,
+    at most :data:`THREAD_WINDOW_PER_WORKER` x ``workers`` items submitted and not yet returned.
+
+    An exception of ``fn`` is raised where its item's result would be returned. When the caller
+    stops early (an exception, or closing the iterator), the items not yet started are cancelled
+    and the running ones waited for: no thread outlives the iteration.
+    """
+    todo = iter(items)
+    with ThreadPoolExecutor(workers, thread_name_prefix="depthbench-frame") as pool:
+        pending = deque(pool.submit(fn, item) for item in islice(todo, THREAD_WINDOW_PER_WORKER * workers))
+        try:
+            while pending:
+                result = pending.popleft().result()
+                for item in todo:  # at most one: keeps the window full
+                    pending.append(pool.submit(fn, item))
+                    break
+                yield result
+        finally:
+            for future in pending:
+                future.cancel()
 
 
 def _ref_where(ref) -> str:
@@ -617,9 +667,16 @@ def convert(adapter: Adapter, source: SourceSequence, out_root: Path, options: P
         work = _FrameWork(native.load_frame, pipeline, source.path, sparse=native.sparse,
                           depth_renderer=native.depth_renderer if gt is not None else None,
                           T_world_cam_gt=gt.T_world_cam if gt is not None else None)
-        bar = tqdm(total=len(native.refs), desc=native.name, unit="frame", disable=not progress, leave=False)
+        threads = native.frames_in_threads and options.workers > 1
+        # frame threads redirect descriptor 2 while they decode: this process's own messages (the
+        # bar, Python's warnings) go to a copy of it, made before they start
+        err = _stderr_copy() if threads else None
+        bar = tqdm(total=len(native.refs), desc=native.name, unit="frame", disable=not progress, leave=False,
+                   file=err)
         try:
-            with _processed_frames(list(enumerate(native.refs)), work, options.workers, writer.encoder) as frames:
+            with (redirect_stderr(err) if err is not None else nullcontext(),
+                  _processed_frames(list(enumerate(native.refs)), work, options.workers, writer.encoder,
+                                    threads=threads) as frames):
                 for i, (image, depth, sparse, image_chunk, depth_chunk) in enumerate(frames):
                     poses = {name: src.T_world_cam[i] for name, src in native.poses.items()}
                     writer.add_frame(int(native.t_ns[i]), image, depth_m=depth, poses=poses, sparse=sparse,
@@ -627,6 +684,8 @@ def convert(adapter: Adapter, source: SourceSequence, out_root: Path, options: P
                     bar.update()
         finally:
             bar.close()
+            if err is not None:
+                err.close()
         if native.imu is not None and len(native.imu):
             writer.add_imu(native.imu.t_ns, native.imu.gyro, native.imu.accel)
         if native.splits is not None:
@@ -639,6 +698,22 @@ def convert(adapter: Adapter, source: SourceSequence, out_root: Path, options: P
         writer.abort()
         raise
     return ConversionReport(native.name, out_path, len(native.t_ns), native.dropped, native.notes)
+
+
+def _stderr_copy():
+    """A text stream on a copy of descriptor 2 when ``sys.stderr`` writes there, else None.
+
+    Threads decoding frames redirect descriptor 2 while they decode (what libpng and OpenCV print
+    is captured, :func:`~depthbench.core.io.capture_native_stderr`); the progress bar and
+    ``sys.stderr`` write to this copy, made before they start, so that they are shown rather
+    than captured.
+    """
+    try:
+        if sys.stderr.fileno() != 2:
+            return None
+        return os.fdopen(os.dup(2), "w", buffering=1, encoding=sys.stderr.encoding or "utf-8", errors="replace")
+    except (AttributeError, OSError, ValueError):  # no descriptor behind sys.stderr (a test's capture)
+        return None
 
 
 def refuse_existing(path: Path, force: bool) -> None:

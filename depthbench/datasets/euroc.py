@@ -290,6 +290,7 @@ class EurocAdapter(Adapter):
             name=source.name, t_ns=t_ns, refs=refs, load_frame=load_grey_png, camera=camera,
             T_body_cam=T_body_cam, channels=1, raw_model=model, raw_params=raw,
             source=f"depthbench prepare euroc (ASL folder {source.path.name})",
+            frames_in_threads=True,  # PNG files by path, the room scan's render: see NativeSequence
         )
         gt = _asl_ground_truth(mav0)
         self._attach_gt(native, gt)

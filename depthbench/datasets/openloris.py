@@ -479,6 +479,7 @@ class OpenLorisAdapter(Adapter):
             name=source.name, t_ns=t_color[keep], refs=refs, load_frame=load_openloris_frame, camera=camera,
             T_body_cam=T_body_cam, channels=3, raw_model=model, raw_params=raw,
             source=f"depthbench prepare openloris (package folder {folder.name})",
+            frames_in_threads=True,  # PNG files by path: see NativeSequence
         )
         self._note_pairing(native, keep, len(t_depth))
         gt = _read_pose_table(folder / "groundtruth.txt", "t px py pz qx qy qz qw")

@@ -20,8 +20,10 @@ Bounds used below (measured on the tiny fixture, then given margin):
 from __future__ import annotations
 
 import dataclasses
+import os
 import re
 import shutil
+import sys
 
 import cv2
 import h5py
@@ -37,6 +39,8 @@ from depthbench.datasets.openloris import OpenLorisAdapter, pair_nearest, resamp
 from depthbench.datasets.validate import validate_file
 from depthbench.synthetic import rigs
 from depthbench.synthetic.sequence import SyntheticSequence, sequence_specs
+
+from .conftest import assert_same_frame_chunks
 
 SEQ = "office1-1"
 FRAMES = 4
@@ -185,6 +189,38 @@ def test_bag_equals_package(converted):
 
 
 # -- pairing, resampling ------------------------------------------------------------------------------
+def test_workers_in_threads_store_the_same_chunks(package, converted, tmp_path):
+    # a package's frames are worked in threads with --workers (PNG files by path): every stored
+    # array and chunk is the one a single process stores
+    assert main(["prepare", "openloris", "--src", str(package), "--out", str(tmp_path), "--no-progress",
+                 "--workers", "2"]) == 0
+    with h5py.File(converted["package"]) as a, h5py.File(tmp_path / "openloris" / f"{SEQ}.h5") as b:
+        for name in ("frames/image", "frames/depth", "frames/t_ns", "poses/gt", "imu/gyro"):
+            np.testing.assert_array_equal(a[name][()], b[name][()], err_msg=name)
+        assert_same_frame_chunks(a, b)
+
+
+def test_workers_in_threads_keep_pythons_stderr_and_capture_the_decoders(package, tmp_path, capfd, monkeypatch):
+    # while frame threads hold descriptor 2 redirected, what Python writes to sys.stderr (the bar,
+    # a warning) still reaches the terminal; what the decoders print natively stays captured
+    from depthbench.datasets import images
+
+    monkeypatch.setattr(sys, "stderr", open(2, "w", closefd=False))  # the terminal's descriptor 2
+    real, calls = cv2.imdecode, []
+
+    def noisy_imdecode(buf, flags):
+        calls.append(1)
+        os.write(2, b"native decoder noise\n")
+        print("python note", file=sys.stderr, flush=True)
+        return real(buf, flags)
+
+    monkeypatch.setattr(images.cv2, "imdecode", noisy_imdecode)
+    assert main(["prepare", "openloris", "--src", str(package), "--out", str(tmp_path), "--no-progress",
+                 "--workers", "2"]) == 0
+    err = capfd.readouterr().err
+    assert err.count("python note") == len(calls) > 0 and "native decoder noise" not in err
+
+
 def test_pair_nearest_within_tolerance_one_to_one():
     t = np.array([0, 33_000_000, 66_000_000, 100_000_000])
     other = np.array([4_000_000, 36_000_000, 38_000_000, 120_000_000])
