@@ -5,7 +5,10 @@ one 1x3xHxW image (one warm-up call, then the median of ``--repeats`` calls), *b
 plain eval-mode forward under ``torch.no_grad``, *after* = the inference path (batch norm
 folded, channels_last, ``torch.inference_mode``; :mod:`depthbench.methods.networks.inference`),
 their ratio, and the largest difference of the two outputs relative to the largest output
-magnitude (``max |after - before| / max |before|``; target <= 1e-5). Batch-norm statistics are
+magnitude (``max |after - before| / max |before|``; target <= 1e-5). Then the share of the inference
+path's time spent inside its convolution modules (timed by hooks around each ``Conv2d``) and the
+frames/s ceiling that share sets: the inference path's frames/s were every other operation free
+(``after fps / share``). Batch-norm statistics are
 randomised (seed 0) so that folding is exercised with non-trivial values, and the last
 convolution's bias is raised by 1 so that the non-negative output is not all zero (else the
 difference is trivially 0). A network that reads ground truth (the oracle) is given a GT depth
@@ -50,6 +53,38 @@ def _median_seconds(fn, repeats: int) -> float:
         fn()
         times.append(time.perf_counter() - start)
     return statistics.median(times)
+
+
+def conv_seconds(net: torch.nn.Module, fn, repeats: int) -> tuple[float, float]:
+    """(seconds inside the convolutions, seconds in all) of one call of ``fn``, the medians of
+    ``repeats`` calls (after one untimed), with hooks around every ``Conv2d`` of ``net``'s
+    inference copy (the module ``fn`` runs). (0, seconds) for a network without convolutions."""
+    copy = net.inference_copy()
+    inside = [0.0]
+    started: dict[int, float] = {}
+
+    def before(module, args):
+        started[id(module)] = time.perf_counter()
+
+    def after(module, args, output):
+        inside[0] += time.perf_counter() - started.pop(id(module))
+
+    convs = [m for m in copy.modules() if isinstance(m, torch.nn.Conv2d)]
+    handles = [h for m in convs for h in (m.register_forward_pre_hook(before), m.register_forward_hook(after))]
+    try:
+        with torch.inference_mode():
+            fn()
+            conv, total = [], []
+            for _ in range(repeats):
+                inside[0] = 0.0
+                start = time.perf_counter()
+                fn()
+                total.append(time.perf_counter() - start)
+                conv.append(inside[0])
+    finally:
+        for h in handles:
+            h.remove()
+    return statistics.median(conv), statistics.median(total)
 
 
 def randomise_batchnorm(net: torch.nn.Module, seed: int = 0) -> None:
@@ -97,7 +132,7 @@ def main() -> None:
           f"heap {heap}, median of {args.rounds} rounds")
     extra = "".join(f" {v + ' fps':>14} {'diff':>8}" for v in VARIANTS) if args.variants else ""
     print(f"{'network':<14} {'parameters':>12} {'keys':>5} {'fp16 MB':>8} {'before fps':>10} {'after fps':>10} "
-          f"{'ratio':>6} {'max rel diff':>12}{extra}")
+          f"{'ratio':>6} {'max rel diff':>12} {'conv share':>10} {'ceiling fps':>11}{extra}")
     for name in names:
         net = build_network(name).eval()
         randomise_batchnorm(net)
@@ -126,12 +161,16 @@ def main() -> None:
         seconds = {k: statistics.median(v) for k, v in rounds.items()}
         before, after = seconds["before"], seconds["after"]
         diff = max_relative_difference(fast, reference)
+        conv, total = conv_seconds(net, timed["after"][1], args.repeats)
+        # the share from the hooked calls, applied to the inference path's median time (the hooks'
+        # calls are fewer and timed apart: a share drifts less with the machine's speed than a time)
+        share = f"{conv / total:>9.0%} {total / conv / after:>11.2f}" if conv > 0 else f"{'-':>10} {'-':>11}"
         row = "".join(f" {1 / seconds[v]:>8.2f} {seconds['after'] / seconds[v]:>4.2f}x {diffs[v]:>8.1e}"
                       for v in VARIANTS) if variants else ""
         if args.variants and not variants:
             row = "".join(f" {'-':>14} {'-':>8}" for _ in VARIANTS)
         print(f"{name:<14} {params:>12,} {len(net.state_dict()):>5} {2 * params / 1e6:>8.1f} {1 / before:>10.2f} "
-              f"{1 / after:>10.2f} {before / after:>5.2f}x {diff:>12.1e}{row}", flush=True)
+              f"{1 / after:>10.2f} {before / after:>5.2f}x {diff:>12.1e} {share}{row}", flush=True)
 
 
 if __name__ == "__main__":

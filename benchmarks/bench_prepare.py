@@ -15,6 +15,12 @@ later times (the images hard-linked under their new names). The per-frame work i
 the two lengths show how much of the short sequence's ratio is the fixed per-sequence start-up
 (reading the CSVs, the undistortion maps, the workers' start, the closing validation).
 
+For each length it then times the conversion of the first frame alone (``--stride`` the length:
+the CSVs, the maps, the writer and the closing validation, and one frame) against the one-worker
+run of every frame, which gives the fixed start-up s and the work per frame w of one process
+(``T1 = s + n w``), and prints the ceiling of two workers on two cores: the start-up serial and
+the frames' work split perfectly, ``s + n w / 2``, as a ratio to the floor.
+
 Targets: at least 0.8x the floor with one worker, 1.6x with two. Separately it times the
 GT-depth projection of a Vicon-room point cloud per frame, with the point count stated, against
 the z-buffer drawn square by square (``splat.zbuffer_squares_loop``) in the same run.
@@ -83,6 +89,15 @@ def repeated_sequence(mav0: Path, out: Path, frames: int) -> Path:
     return dst
 
 
+def two_worker_ceiling(frames: int, one_fps: float, floor_fps: float, first_frame_s: float) -> tuple:
+    """(start-up ms, work ms a frame, the two-worker ceiling as a ratio to the floor) of one length,
+    from its one-worker frames/s and the seconds of converting its first frame alone (see the
+    module docstring)."""
+    w = (frames / one_fps - first_frame_s) / (frames - 1)
+    s = first_frame_s - w
+    return 1e3 * s, 1e3 * w, (frames / floor_fps) / (s + frames * w / 2)
+
+
 def best(repeat: int, fn) -> float:
     """The highest frames/s of ``repeat`` calls of ``fn(out)``, each writing under a fresh ``out``."""
     fps = []
@@ -92,9 +107,10 @@ def best(repeat: int, fn) -> float:
     return max(fps)
 
 
-def prepare_fps(src: Path, out: Path, workers: int, frames: int) -> float:
+def prepare_fps(src: Path, out: Path, workers: int, frames: int, stride: int = 1) -> float:
     start = time.perf_counter()
-    code = cli(["prepare", "euroc", "--src", str(src), "--out", str(out), "--workers", str(workers), "--no-progress"])
+    code = cli(["prepare", "euroc", "--src", str(src), "--out", str(out), "--workers", str(workers), "--no-progress",
+                "--stride", str(stride)])
     if code != 0:
         raise SystemExit(f"prepare failed with exit {code}")
     return frames / (time.perf_counter() - start)
@@ -165,19 +181,25 @@ def main() -> None:
         repeated_sequence(mav0, long_src, args.long)
         runs = {}
         for label, root, frames in ((f"{n}", src, n), (f"{args.long} (repeated)", long_src, args.long)):
-            runs[label] = (best(args.repeat, lambda out, root=root: floor_loop(root / "MH_01_easy" / "mav0", out)),
+            runs[label] = (frames,
+                           best(args.repeat, lambda out, root=root: floor_loop(root / "MH_01_easy" / "mav0", out)),
                            *(best(args.repeat, lambda out, w=w, root=root, frames=frames:
-                                  prepare_fps(root, out, w, frames)) for w in (1, 2)))
+                                  prepare_fps(root, out, w, frames)) for w in (1, 2)),
+                           1 / best(args.repeat, lambda out, root=root, frames=frames:
+                                    prepare_fps(root, out, 1, 1, stride=frames)))
         command = command_fps(src, tmp / "out3", n)
         points, per_frame, per_frame_loop = projection_cost(tmp)
     print(f"752x480 -> 256x384 (grey; the floor deflates with h5py's gzip 1, prepare with ISA-L's level "
           f"{ISAL_LEVEL}), best of {args.repeat}")
-    for label, (floor, one, two) in runs.items():
+    for label, (frames, floor, one, two, first_frame_s) in runs.items():
+        s_ms, w_ms, ceiling = two_worker_ceiling(frames, one, floor, first_frame_s)
         print(f"{label} frames:")
         print(f"  floor loop (imread + remap + resize + h5py write)  {floor:7.1f} frames/s")
         print(f"  prepare euroc --workers 1                          {one:7.1f} frames/s  ({one / floor:.2f}x floor)")
         print(f"  prepare euroc --workers 2                          {two:7.1f} frames/s  ({two / floor:.2f}x floor)")
-    floor, one, _ = runs[f"{n}"]
+        print(f"  two workers' ceiling on 2 cores: start-up {s_ms:.0f} ms + {w_ms:.2f} ms a frame / 2  "
+              f"{ceiling:.2f}x floor")
+    _, floor, one, _, _ = runs[f"{n}"]
     print(f"prepare euroc as a command (fresh interpreter, {n} frames) {command:7.1f} frames/s  "
           f"({command / floor:.2f}x floor, {command / one:.2f}x in-process: the start-up's share)")
     print(f"GT-depth projection of {points} points: {per_frame * 1000:.1f} ms per 256x384 frame, "
