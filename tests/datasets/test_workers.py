@@ -5,6 +5,7 @@ from __future__ import annotations
 import os
 import threading
 import time
+import zlib
 
 import numpy as np
 import pytest
@@ -89,4 +90,6 @@ def test_processed_frames_in_threads_or_processes_give_the_same_chunks(threads):
         assert os.getpid() not in pids and in_threads == {False}
     for (_, ref), (image, depth, sparse, image_chunk, depth_chunk) in zip(items, out, strict=True):
         assert int(image[0, 0]) == ref and depth is None and sparse is None and depth_chunk is None
-        assert image_chunk == encoder.encode(image)  # encoded where the frame was worked
+        # encoded where the frame was worked: the frame's bytes deflated (compared inflated: ISA-L
+        # may encode the same bytes in another valid way in another thread)
+        assert zlib.decompress(image_chunk) == image.tobytes()
