@@ -30,6 +30,7 @@ from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import ThreadPoolExecutor
 from contextlib import contextmanager, nullcontext, redirect_stderr
 from dataclasses import dataclass, field, replace
+from functools import partial
 from itertools import islice
 from pathlib import Path
 from typing import Any
@@ -450,7 +451,8 @@ _WORKER: dict = {}
 
 
 def _worker_init(work: _FrameWork, one_blas_thread: bool = False) -> None:
-    """Hold ``work`` for :func:`_process` (``one_blas_thread``: see :func:`_processed_frames`)."""
+    """Hold ``work`` for :func:`_process` in a worker process (``one_blas_thread``: see
+    :func:`_processed_frames`)."""
     _WORKER["work"] = work
     if one_blas_thread:
         from threadpoolctl import threadpool_limits
@@ -466,7 +468,7 @@ THREAD_WINDOW_PER_WORKER = 4
 @contextmanager
 def _processed_frames(items: list, work: _FrameWork, workers: int, encoder, *,
                       threads: bool = False) -> Iterator[Iterator[tuple]]:
-    """The frames of ``items`` (``(i, ref)``) through :func:`_process`, in order: in this process,
+    """The frames of ``items`` (``(i, ref)``) through :func:`_process_frame`, in order: in this process,
     or in ``workers`` threads of it (``threads``) or worker processes, which also compress the
     chunks with ``encoder``.
 
@@ -477,26 +479,19 @@ def _processed_frames(items: list, work: _FrameWork, workers: int, encoder, *,
     Setting it in each forked worker, or lifting it in this process while they worked, cost 0.05
     to 0.1 s of a 0.6 s conversion.
     """
-    if workers <= 1 or threads:
-        _worker_init(work if workers <= 1 else replace(work, encoder=encoder))
-        try:
-            if workers <= 1:
-                yield map(_process, items)
-            else:
-                from threadpoolctl import threadpool_limits
-
-                with threadpool_limits(1, user_api="blas"):
-                    yield _threaded_map(_process, items, workers)
-        finally:
-            # this process's frame work (its loaders, a room scan's renderer) ends with the conversion
-            _WORKER.pop("work", None)
+    if workers <= 1:
+        # the frame work (its loaders, a room scan's renderer) goes with the conversion's iterator
+        yield map(partial(_process_frame, work), items)
         return
     from threadpoolctl import threadpool_limits
 
-    ctx = mp.get_context("fork" if "fork" in mp.get_all_start_methods() else "spawn")
+    work = replace(work, encoder=encoder)
     with threadpool_limits(1, user_api="blas"):
-        pool = ctx.Pool(workers, initializer=_worker_init,
-                        initargs=(replace(work, encoder=encoder), ctx.get_start_method() != "fork"))
+        if threads:  # the threads share this conversion's work, no state of the module
+            yield _threaded_map(partial(_process_frame, work), items, workers)
+            return
+        ctx = mp.get_context("fork" if "fork" in mp.get_all_start_methods() else "spawn")
+        pool = ctx.Pool(workers, initializer=_worker_init, initargs=(work, ctx.get_start_method() != "fork"))
         try:
             yield pool.imap(_process, items, chunksize=4)
         finally:
@@ -526,7 +521,7 @@ def _threaded_map(fn: Callable, items: Iterable, workers: int) -> Iterator:
                 future.cancel()
 
 
-def _ref_where(ref) -> str:
+def _ref_where(ref, source) -> str:
     """The file a frame reference points at (for messages), else the native source and the reference."""
     if isinstance(ref, (str, Path)):
         return str(ref)
@@ -534,21 +529,24 @@ def _ref_where(ref) -> str:
         for item in ref:
             if isinstance(item, (str, Path)):
                 return str(item)
-    work = _WORKER.get("work")
-    return f"{work.source if work is not None else None} (frame {ref})"
+    return f"{source} (frame {ref})"
 
 
 def _process(item: tuple[int, Any]) -> tuple:
+    """:func:`_process_frame` with the work a worker process holds (:func:`_worker_init`)."""
+    return _process_frame(_WORKER["work"], item)
+
+
+def _process_frame(work: _FrameWork, item: tuple[int, Any]) -> tuple:
     """Frame ``i`` (``item = (i, ref)``) as stored: ``(image, depth or None, sparse or None,
     image chunk or None, depth chunk or None)``; the chunks are encoded only with an encoder."""
     i, ref = item
-    work: _FrameWork = _WORKER["work"]
     image, depth = work.load_frame(ref)
     try:
         image = work.pipeline.image(image)
         depth = None if depth is None else work.pipeline.depth(depth)
     except ShapeError as exc:  # a frame whose size contradicts the calibration
-        raise InputError(_ref_where(ref), str(exc)) from None
+        raise InputError(_ref_where(ref, work.source), str(exc)) from None
     if work.depth_renderer is not None:
         pipe = work.pipeline
         depth = work.depth_renderer(work.T_world_cam_gt[i], pipe.K, pipe.height, pipe.width)

@@ -112,9 +112,13 @@ def test_workers_render_the_same_gt_depth(asl, asl_h5, tmp_path):
 def test_one_process_conversion_lets_go_of_its_frame_work(asl, tmp_path):
     # the frame work holds the loaders and a room scan's renderer (200k points in the demo): it is
     # dropped when the conversion ends, not kept until the next one
+    import gc
+
     from depthbench.datasets import adapter
 
     assert prepare(asl, tmp_path) == 0
+    gc.collect()
+    assert not [o for o in gc.get_objects() if isinstance(o, adapter._FrameWork)]
     assert "work" not in adapter._WORKER
     assert (tmp_path / "euroc" / "V1_01_easy.h5").exists()
 

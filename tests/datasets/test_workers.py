@@ -75,13 +75,13 @@ def _where_worked(ref):
 
 
 @pytest.mark.parametrize("threads", [True, False])
-def test_processed_frames_in_threads_or_processes_give_the_same_chunks(threads):
+def test_processed_frames_in_threads_or_processes_come_in_order_with_their_chunks(threads):
     work = _FrameWork(_where_worked, ImagePipeline(PinholeCamera(6, 4, 5.0, 5.0, 2.5, 1.5), None))
     items = [(i, 10 + i) for i in range(12)]
     encoder = ChunkEncoder("gzip")
     with adapter._processed_frames(items, work, 2, encoder, threads=threads) as frames:
         out = list(frames)
-    assert "work" not in adapter._WORKER
+    assert "work" not in adapter._WORKER  # only worker processes hold their work in module state
     pids = {int(np.frombuffer(image[1, :4].tobytes(), np.uint32)[0]) for image, *_ in out}
     in_threads = {bool(image[2, 0]) for image, *_ in out}
     if threads:
@@ -93,3 +93,28 @@ def test_processed_frames_in_threads_or_processes_give_the_same_chunks(threads):
         # encoded where the frame was worked: the frame's bytes deflated (compared inflated: ISA-L
         # may encode the same bytes in another valid way in another thread)
         assert zlib.decompress(image_chunk) == image.tobytes()
+
+
+def test_two_conversions_in_threads_at_once_keep_their_own_frame_work():
+    # a program converting two sequences in two threads: each conversion's frame threads work with
+    # its own loaders (held by the conversion, not in module state where the other would replace them)
+    pipeline = ImagePipeline(PinholeCamera(6, 4, 5.0, 5.0, 2.5, 1.5), None)
+    both_started, got = threading.Barrier(2, timeout=10), {}
+
+    def conversion(offset):
+        def load(ref):
+            time.sleep(0.001)
+            return np.full((4, 6), ref + offset, np.uint8), None
+
+        items = [(i, i) for i in range(40)]
+        with adapter._processed_frames(items, _FrameWork(load, pipeline, f"seq{offset}"), 2, ChunkEncoder("none"),
+                                       threads=True) as frames:
+            both_started.wait()
+            got[offset] = [int(image[0, 0]) for image, *_ in frames]
+
+    threads = [threading.Thread(target=conversion, args=(offset,)) for offset in (0, 100)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join(30)
+    assert got == {0: list(range(40)), 100: list(range(100, 140))}
