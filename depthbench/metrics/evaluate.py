@@ -166,8 +166,12 @@ class Evaluator:
         self.keep_frames = {int(i) for i in keep_frames}
         self.pred_inverse = pred_inverse
         columns = ("frame", "n_valid", *METRIC_NAMES, "scale", "shift")
-        self._cols: dict[str, list[np.ndarray]] = {k: [] for k in columns}
-        self._seq: list[np.ndarray] = []
+        # The per-frame values are kept as Python numbers (in the interpreter's own arenas), not as
+        # small arrays: a few dozen small blocks kept per batch in the C heap, between the batch's
+        # large temporaries, fragment it, and a 5,000-frame 480 x 640 evaluation peaked at 1.6 GB
+        # instead of 0.6 (benchmarks/bench_eval_memory.py; docs/performance.md).
+        self._cols: dict[str, list] = {k: [] for k in columns}
+        self._seq: list[str] = []
         self._bins: dict[str, np.ndarray] | None = None
         self._samples: dict[tuple[str, int], np.ndarray] = {}
         self._n_clipped = 0
@@ -187,20 +191,19 @@ class Evaluator:
         # one alignment (resize, crop, per-frame medians) serves the metrics and the depth bins
         aligned = aligned_batch(pred, gt, self.protocol, scale=self.scale, pred_inverse=self.pred_inverse)
         out = depth_metrics(pred, gt, self.protocol, aligned=aligned)
-        self._cols["frame"].append(idx)
+        self._cols["frame"].extend(idx.tolist())
         self._n_clipped += int(out["n_clipped"].sum())
         for k, v in out.items():
             if k in self._cols:
-                self._cols[k].append(v.cpu().numpy())
-        self._seq.append(np.full(idx.size, sequence, dtype=object))
+                self._cols[k].extend(v.cpu().tolist())
+        self._seq.extend([sequence] * idx.size)
         if self.bin_edges_m is not None:
             sums = depth_bin_sums(pred, gt, self.protocol, self.bin_edges_m, aligned=aligned)
-            sums_np = {k: v.cpu().numpy() for k, v in sums.items()}
             if self._bins is None:
-                self._bins = sums_np
-            else:
+                self._bins = {k: v.cpu().numpy().copy() for k, v in sums.items()}
+            else:  # in place: the same sums, no new block per batch
                 for k in self._bins:
-                    self._bins[k] = self._bins[k] + sums_np[k]
+                    self._bins[k] += sums[k].cpu().numpy()
         keep = [j for j, i in enumerate(idx) if int(i) in self.keep_frames]
         if keep:
             aligned, _, _ = align_prediction(pred[keep], gt[keep], self.protocol, scale=self.scale,
@@ -212,11 +215,11 @@ class Evaluator:
     def result(self) -> EvalResult:
         """The accumulated :class:`EvalResult`."""
         frames: dict[str, np.ndarray] = {}
-        for k, parts in self._cols.items():
-            dtype = np.int64 if k in ("frame", "n_valid") else np.float64
-            frames[k] = np.concatenate(parts).astype(dtype) if parts else np.zeros(0, dtype)
-        frames["sequence"] = np.concatenate(self._seq) if self._seq else np.zeros(0, dtype=object)
-        return EvalResult(self.protocol, frames, self.bin_edges_m, self._bins, {}, dict(self._samples),
+        for k, values in self._cols.items():
+            frames[k] = np.array(values, dtype=np.int64 if k in ("frame", "n_valid") else np.float64)
+        frames["sequence"] = np.array(self._seq, dtype=object)
+        bins = None if self._bins is None else {k: v.copy() for k, v in self._bins.items()}
+        return EvalResult(self.protocol, frames, self.bin_edges_m, bins, {}, dict(self._samples),
                           self._n_clipped)
 
 
@@ -236,9 +239,10 @@ def evaluate(batches: Callable[[], Iterable[Batch]], protocol: EvalProtocol, *, 
     """
     scale = None
     if protocol.scaling == "median-seq":
-        ratios = [median_ratios(p, g, protocol, pred_inverse=pred_inverse).cpu().numpy()
-                  for _, p, g in batches()]
-        r = np.concatenate(ratios) if ratios else np.zeros(0)
+        ratios = []  # Python floats, as the Evaluator keeps its columns
+        for _, p, g in batches():
+            ratios.extend(median_ratios(p, g, protocol, pred_inverse=pred_inverse).cpu().tolist())
+        r = np.array(ratios, dtype=np.float64)
         r = r[np.isfinite(r)]
         scale = float(np.median(r)) if r.size else math.nan
     edges = default_bin_edges(protocol) if isinstance(bin_edges_m, str) and bin_edges_m == "default" \
