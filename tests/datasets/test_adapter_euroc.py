@@ -118,7 +118,7 @@ def test_one_process_conversion_lets_go_of_its_frame_work(asl, tmp_path):
 
     assert prepare(asl, tmp_path) == 0
     gc.collect()
-    assert not [o for o in gc.get_objects() if isinstance(o, adapter._FrameWork)]
+    assert not [o for o in gc.get_objects() if type(o) is adapter._FrameWork]  # type(): no attribute lookups
     assert "work" not in adapter._WORKER
     assert (tmp_path / "euroc" / "V1_01_easy.h5").exists()
 
