@@ -304,8 +304,8 @@ class ChunkEncoder:
 
     A frame is one chunk (``chunks=(1, ...)``), so the writer stores its bytes with a direct chunk
     write; encoding them here (the byte shuffle for multi-byte types, then deflate, the filters
-    the dataset declares) lets ``prepare``'s worker processes compress while the writing process
-    only stores. The deflate is ISA-L's (:data:`ISAL_LEVEL`; zlib's where ``isal`` is missing):
+    the dataset declares) lets ``prepare``'s workers (threads or processes) compress while the
+    writing process only stores. The deflate is ISA-L's (:data:`ISAL_LEVEL`; zlib's where ``isal`` is missing):
     the stored chunks inflate to the very bytes HDF5's own filter pipeline deflates (tested), so
     every reader reads the same arrays. Picklable; only for ``"gzip"`` and ``"none"``
     (:func:`chunk_encoder`).
